@@ -1,0 +1,59 @@
+//! One small error enum per operation. Each has `Display`, `core::error::Error` and, with the
+//! `defmt` feature, `defmt::Format`.
+
+use core::fmt;
+
+/// Why a set of frames is not a valid model input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum WindowError {
+    /// A value is NaN or infinite.
+    NonFinite {
+        /// Frame index, 0 = oldest.
+        frame: usize,
+        /// Feature index, `3 * joint + axis`.
+        feature: usize,
+    },
+    /// A value is beyond ±[`crate::PLAUSIBLE_LIMIT_M`].
+    Implausible {
+        /// Frame index, 0 = oldest.
+        frame: usize,
+        /// Feature index, `3 * joint + axis`.
+        feature: usize,
+        /// The value, metres.
+        value: f32,
+    },
+    /// The flat input does not hold 50 × 27 values.
+    WrongLength {
+        /// 1350.
+        expected: usize,
+        /// Values given.
+        found: usize,
+    },
+}
+
+impl WindowError {
+    pub(crate) fn at(frame: usize, feature: usize, value: f32) -> Self {
+        if value.is_finite() { Self::Implausible { frame, feature, value } } else { Self::NonFinite { frame, feature } }
+    }
+}
+
+impl fmt::Display for WindowError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NonFinite { frame, feature } => {
+                write!(f, "frame {frame}, feature {feature}: value is not finite")
+            }
+            Self::Implausible { frame, feature, value } => write!(
+                f,
+                "frame {frame}, feature {feature}: {value} m is beyond the plausible ±{} m",
+                crate::PLAUSIBLE_LIMIT_M
+            ),
+            Self::WrongLength { expected, found } => {
+                write!(f, "expected {expected} values (50 frames × 27), found {found}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for WindowError {}

@@ -1,0 +1,831 @@
+//! The weight file: one versioned, checksummed binary format, parsed only here.
+//!
+//! `host-trainer` writes it, the root `build.rs` turns it into `static` tables, the CLI and the
+//! tests read it at run time; all of them go through this module, so they cannot disagree.
+//!
+//! ```text
+//! offset  size  field
+//!  0      4     magic "IMWF"
+//!  4      2     version (1), u16 LE
+//!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
+//!  7      1     storage: 0 f32, 1 int8 with one f32 scale per output channel
+//!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10, features 27, blocks 48,
+//!               intentions 2, head_hidden1 128, head_hidden2 64, rollout_frames 25
+//! 24      4     payload length in bytes, u32 LE
+//! 28      4     CRC-32 (IEEE) of the payload, u32 LE
+//! 32      …     payload: the tensors below, in this order, little-endian, no padding
+//! ```
+//! Payload: `fc_in` matrix, `fc_in` bias[27]; (predictor with intention) embedding[2][27];
+//! 48 × (temporal matrix, alpha[27], beta[27]); `fc_out` matrix, bias[27]; (classifier)
+//! hidden1 matrix, bias[128], hidden2 matrix, bias[64], logits matrix, bias[2].
+//! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
+//! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements. Every f32 and scale must be
+//! finite and scales non-negative.
+
+use core::fmt;
+
+use crate::dims::{BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ROLLOUT_FRAMES};
+use crate::element::Element;
+use crate::linear::{Linear, Matrix};
+use crate::weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights};
+
+/// The file's first four bytes.
+pub const MAGIC: [u8; 4] = *b"IMWF";
+/// The format version this crate reads and writes.
+pub const VERSION: u16 = 1;
+/// Bytes before the payload.
+pub const HEADER_LEN: usize = 32;
+/// The dims every file must carry, in header order.
+const DIMS: [(&str, usize); 8] = [
+    ("frames_in", FRAMES_IN),
+    ("frames_out", FRAMES_OUT),
+    ("features", FEATURES),
+    ("blocks", BLOCKS),
+    ("intentions", INTENTIONS),
+    ("head_hidden1", HEAD_HIDDEN1),
+    ("head_hidden2", HEAD_HIDDEN2),
+    ("rollout_frames", ROLLOUT_FRAMES),
+];
+
+/// What a weight file holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ModelKind {
+    /// IntentMotion predictor, with the intention embedding (126,558 parameters).
+    Predictor = 0,
+    /// siMLPe predictor, no intention embedding (126,504 parameters).
+    PredictorNoIntention = 1,
+    /// Intention classifier (138,474 parameters).
+    Classifier = 2,
+}
+
+/// How the weight elements are stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Storage {
+    /// 4-byte floats.
+    F32 = 0,
+    /// Symmetric int8 with one f32 scale per output channel.
+    Int8 = 1,
+}
+
+/// A parsed and checked header.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// What the file holds.
+    pub kind: ModelKind,
+    /// How its weights are stored.
+    pub storage: Storage,
+    /// Payload bytes.
+    pub payload_len: u32,
+    /// CRC-32 of the payload.
+    pub checksum: u32,
+}
+
+/// Why a weight file was rejected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FormatError {
+    /// Fewer bytes than a header.
+    TooShort {
+        /// Bytes given.
+        len: usize,
+    },
+    /// The file does not start with `IMWF`.
+    BadMagic,
+    /// A version this build does not read.
+    UnsupportedVersion {
+        /// The file's version.
+        found: u16,
+    },
+    /// An unknown model-kind byte.
+    UnknownKind {
+        /// The byte.
+        found: u8,
+    },
+    /// An unknown storage byte.
+    UnknownStorage {
+        /// The byte.
+        found: u8,
+    },
+    /// The file was made for other model sizes.
+    DimensionMismatch {
+        /// Which size.
+        field: &'static str,
+        /// This build's size.
+        expected: u16,
+        /// The file's size.
+        found: u16,
+    },
+    /// The header's payload length is not the number of bytes that follow it.
+    LengthMismatch {
+        /// Length in the header.
+        header: u32,
+        /// Bytes after the header.
+        actual: usize,
+    },
+    /// The payload is corrupt.
+    ChecksumMismatch {
+        /// CRC-32 in the header.
+        expected: u32,
+        /// CRC-32 of the payload.
+        computed: u32,
+    },
+    /// The file holds another model than the caller asked for.
+    WrongKind {
+        /// What was asked for.
+        wanted: &'static str,
+        /// What the file holds.
+        found: ModelKind,
+    },
+    /// The file's storage is not the one of the weights being filled.
+    WrongStorage {
+        /// The weights' storage.
+        wanted: Storage,
+        /// The file's storage.
+        found: Storage,
+    },
+    /// The payload ends before the last tensor.
+    Truncated,
+    /// Bytes are left after the last tensor.
+    TrailingBytes {
+        /// How many.
+        count: usize,
+    },
+    /// A weight is NaN or infinite, or a scale is negative.
+    NonFinite {
+        /// Byte offset of the value in the file.
+        offset: usize,
+    },
+}
+
+impl fmt::Display for FormatError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::TooShort { len } => write!(f, "weight file too short: {len} bytes, a header is {HEADER_LEN}"),
+            Self::BadMagic => write!(f, "not an IntentMotion weight file (magic is not \"IMWF\")"),
+            Self::UnsupportedVersion { found } => {
+                write!(f, "weight file version {found}; this build reads version {VERSION}")
+            }
+            Self::UnknownKind { found } => write!(f, "unknown model kind {found}"),
+            Self::UnknownStorage { found } => write!(f, "unknown weight storage {found}"),
+            Self::DimensionMismatch { field, expected, found } => {
+                write!(f, "weight file has {field} = {found}; this build is compiled for {expected}")
+            }
+            Self::LengthMismatch { header, actual } => {
+                write!(f, "header says {header} payload bytes, the file has {actual}")
+            }
+            Self::ChecksumMismatch { expected, computed } => {
+                write!(f, "checksum mismatch: header {expected:#010x}, payload {computed:#010x} (corrupt file)")
+            }
+            Self::WrongKind { wanted, found } => {
+                write!(f, "expected a {wanted} weight file, found a {found:?}")
+            }
+            Self::WrongStorage { wanted, found } => {
+                write!(f, "expected {wanted:?} weights, the file stores {found:?}")
+            }
+            Self::Truncated => write!(f, "payload ends before the last tensor"),
+            Self::TrailingBytes { count } => write!(f, "{count} bytes left after the last tensor"),
+            Self::NonFinite { offset } => write!(f, "weight at byte {offset} is not finite"),
+        }
+    }
+}
+
+impl core::error::Error for FormatError {}
+
+/// Reads and checks the header of `bytes`, and the payload's length and checksum.
+///
+/// # Errors
+/// Any [`FormatError`] but `WrongKind`, `WrongStorage`, `Truncated`, `TrailingBytes`, `NonFinite`.
+pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
+    let (head, payload) = bytes.split_at_checked(HEADER_LEN).ok_or(FormatError::TooShort { len: bytes.len() })?;
+    let u16_at = |i: usize| head.get(i..).and_then(<[u8]>::first_chunk).map_or(0, |b| u16::from_le_bytes(*b));
+    let u32_at = |i: usize| head.get(i..).and_then(<[u8]>::first_chunk).map_or(0, |b| u32::from_le_bytes(*b));
+    if head.get(..4) != Some(&MAGIC[..]) {
+        return Err(FormatError::BadMagic);
+    }
+    let version = u16_at(4);
+    if version != VERSION {
+        return Err(FormatError::UnsupportedVersion { found: version });
+    }
+    let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
+    let kind = match kind_byte {
+        0 => ModelKind::Predictor,
+        1 => ModelKind::PredictorNoIntention,
+        2 => ModelKind::Classifier,
+        found => return Err(FormatError::UnknownKind { found }),
+    };
+    let storage = match head.get(7).copied().unwrap_or(u8::MAX) {
+        0 => Storage::F32,
+        1 => Storage::Int8,
+        found => return Err(FormatError::UnknownStorage { found }),
+    };
+    let (dims, _) = head.get(8..24).unwrap_or_default().as_chunks::<2>();
+    for (&(field, expected), &bytes) in DIMS.iter().zip(dims) {
+        let found = u16::from_le_bytes(bytes);
+        if usize::from(found) != expected {
+            return Err(FormatError::DimensionMismatch { field, expected: expected as u16, found });
+        }
+    }
+    let payload_len = u32_at(24);
+    if usize::try_from(payload_len) != Ok(payload.len()) {
+        return Err(FormatError::LengthMismatch { header: payload_len, actual: payload.len() });
+    }
+    let checksum = u32_at(28);
+    let computed = crc32(payload);
+    if computed != checksum {
+        return Err(FormatError::ChecksumMismatch { expected: checksum, computed });
+    }
+    Ok(Header { kind, storage, payload_len, checksum })
+}
+
+/// Fills `weights` from a predictor weight file (with or without intention embedding).
+///
+/// # Errors
+/// Header errors (see [`read_header`]), `WrongKind` for a classifier file, `WrongStorage` when
+/// the file's storage is not `E`'s, payload errors.
+pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E>) -> Result<Header, FormatError> {
+    let header = read_header(bytes)?;
+    let conditioned = match header.kind {
+        ModelKind::Predictor => true,
+        ModelKind::PredictorNoIntention => false,
+        found => {
+            return Err(FormatError::WrongKind { wanted: "predictor", found });
+        }
+    };
+    check_storage::<E>(header.storage)?;
+    weights.conditioned = conditioned;
+    if !conditioned {
+        weights.embedding = [[0.0; FEATURES]; INTENTIONS];
+    }
+    read_payload(bytes, |reader| weights.visit(reader))?;
+    Ok(header)
+}
+
+/// Fills `weights` from a classifier weight file.
+///
+/// # Errors
+/// As [`read_predictor`], `WrongKind` for a predictor file.
+pub fn read_classifier<E: Element>(bytes: &[u8], weights: &mut ClassifierWeights<E>) -> Result<Header, FormatError> {
+    let header = read_header(bytes)?;
+    if header.kind != ModelKind::Classifier {
+        return Err(FormatError::WrongKind { wanted: "classifier", found: header.kind });
+    }
+    check_storage::<E>(header.storage)?;
+    read_payload(bytes, |reader| weights.visit(reader))?;
+    Ok(header)
+}
+
+fn check_storage<E: Element>(found: Storage) -> Result<(), FormatError> {
+    if found == E::STORAGE { Ok(()) } else { Err(FormatError::WrongStorage { wanted: E::STORAGE, found }) }
+}
+
+fn read_payload(
+    bytes: &[u8],
+    visit: impl FnOnce(&mut PayloadReader<'_>) -> Result<(), FormatError>,
+) -> Result<(), FormatError> {
+    let mut reader = PayloadReader { bytes, pos: HEADER_LEN };
+    visit(&mut reader)?;
+    match bytes.len().saturating_sub(reader.pos) {
+        0 => Ok(()),
+        count => Err(FormatError::TrailingBytes { count }),
+    }
+}
+
+/// Visits every tensor of a model, in file order; reading and writing are two visitors.
+pub trait TensorVisitor {
+    /// One f32 tensor, flattened row-major.
+    ///
+    /// # Errors
+    /// The visitor's own (truncated input, non-finite value).
+    fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError>;
+    /// One i8 tensor, flattened row-major.
+    ///
+    /// # Errors
+    /// The visitor's own (truncated input).
+    fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError>;
+    /// One tensor of bf16 scales (as bits).
+    ///
+    /// # Errors
+    /// The visitor's own (truncated input, negative or non-finite scale).
+    fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError>;
+}
+
+struct PayloadReader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl PayloadReader<'_> {
+    fn take(&mut self, len: usize) -> Result<&[u8], FormatError> {
+        let end = self.pos.checked_add(len).ok_or(FormatError::Truncated)?;
+        let chunk = self.bytes.get(self.pos..end).ok_or(FormatError::Truncated)?;
+        self.pos = end;
+        Ok(chunk)
+    }
+}
+
+impl TensorVisitor for PayloadReader<'_> {
+    fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
+        let start = self.pos;
+        let chunk = self.take(values.len().checked_mul(4).ok_or(FormatError::Truncated)?)?;
+        let (words, _) = chunk.as_chunks::<4>();
+        for (i, (value, word)) in values.iter_mut().zip(words).enumerate() {
+            let v = f32::from_le_bytes(*word);
+            if !v.is_finite() {
+                return Err(FormatError::NonFinite { offset: start.saturating_add(i.saturating_mul(4)) });
+            }
+            *value = v;
+        }
+        Ok(())
+    }
+
+    fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+        let chunk = self.take(values.len())?;
+        for (value, &byte) in values.iter_mut().zip(chunk) {
+            *value = i8::from_le_bytes([byte]);
+        }
+        Ok(())
+    }
+
+    fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
+        let start = self.pos;
+        let chunk = self.take(values.len().checked_mul(2).ok_or(FormatError::Truncated)?)?;
+        let (words, _) = chunk.as_chunks::<2>();
+        for (i, (value, word)) in values.iter_mut().zip(words).enumerate() {
+            let bits = u16::from_le_bytes(*word);
+            let scale = crate::element::bf16_to_f32(bits);
+            if !scale.is_finite() || scale < 0.0 {
+                return Err(FormatError::NonFinite { offset: start.saturating_add(i.saturating_mul(2)) });
+            }
+            *value = bits;
+        }
+        Ok(())
+    }
+}
+
+impl<E: Element, const IN: usize, const OUT: usize> Matrix<E, IN, OUT> {
+    fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
+        E::visit(self.weight.as_flattened_mut(), &mut self.scales, v)
+    }
+}
+
+impl<E: Element, const IN: usize, const OUT: usize> Linear<E, IN, OUT> {
+    fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
+        self.matrix.visit(v)?;
+        v.f32s(&mut self.bias)
+    }
+}
+
+impl<E: Element> Backbone<E> {
+    /// The backbone's tensors in file order, with `between` visited right after fc_in.
+    fn visit<V: TensorVisitor>(
+        &mut self,
+        v: &mut V,
+        between: impl FnOnce(&mut V) -> Result<(), FormatError>,
+    ) -> Result<(), FormatError> {
+        self.fc_in.visit(v)?;
+        between(v)?;
+        for Block { temporal, alpha, beta } in &mut self.blocks {
+            temporal.visit(v)?;
+            v.f32s(alpha)?;
+            v.f32s(beta)?;
+        }
+        self.fc_out.visit(v)
+    }
+}
+
+impl<E: Element> PredictorWeights<E> {
+    /// Visits every tensor in file order.
+    ///
+    /// # Errors
+    /// The visitor's.
+    pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
+        let Self { backbone, embedding, conditioned } = self;
+        backbone.visit(v, |v| if *conditioned { v.f32s(embedding.as_flattened_mut()) } else { Ok(()) })
+    }
+
+    /// The model kind this predictor is written as.
+    pub fn kind(&self) -> ModelKind {
+        if self.conditioned { ModelKind::Predictor } else { ModelKind::PredictorNoIntention }
+    }
+}
+
+impl<E: Element> ClassifierWeights<E> {
+    /// Visits every tensor in file order.
+    ///
+    /// # Errors
+    /// The visitor's.
+    pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
+        let Self { backbone, head: Head { hidden1, hidden2, logits } } = self;
+        backbone.visit(v, |_| Ok(()))?;
+        hidden1.visit(v)?;
+        hidden2.visit(v)?;
+        logits.visit(v)
+    }
+}
+
+/// CRC-32 (IEEE 802.3, reflected, init and final xor `0xFFFF_FFFF`).
+pub fn crc32(bytes: &[u8]) -> u32 {
+    !bytes.iter().fold(!0u32, |crc, &b| {
+        let index = usize::from((crc as u8) ^ b);
+        (crc >> 8) ^ CRC_TABLE.get(index).copied().unwrap_or(0)
+    })
+}
+
+static CRC_TABLE: [u32; 256] = crc_table();
+
+#[allow(
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects,
+    reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
+)]
+const fn crc_table() -> [u32; 256] {
+    let mut table = [0u32; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut bit = 0;
+        while bit < 8 {
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            bit += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+}
+
+/// Writing weight files (host only).
+#[cfg(feature = "std")]
+mod write {
+    use std::boxed::Box;
+    use std::vec::Vec;
+
+    use super::{DIMS, FormatError, HEADER_LEN, MAGIC, ModelKind, TensorVisitor, VERSION, crc32};
+    use crate::element::Element;
+    use crate::weights::{ClassifierWeights, PredictorWeights};
+
+    struct PayloadWriter(Vec<u8>);
+
+    impl TensorVisitor for PayloadWriter {
+        fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
+            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            Ok(())
+        }
+
+        fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            Ok(())
+        }
+
+        fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
+            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            Ok(())
+        }
+    }
+
+    fn file<E: Element>(kind: ModelKind, payload: &[u8]) -> Vec<u8> {
+        let mut out = Vec::with_capacity(HEADER_LEN.saturating_add(payload.len()));
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&VERSION.to_le_bytes());
+        out.push(kind as u8);
+        out.push(E::STORAGE as u8);
+        for (_, dim) in DIMS {
+            out.extend_from_slice(&(dim as u16).to_le_bytes());
+        }
+        out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+        out.extend_from_slice(&crc32(payload).to_le_bytes());
+        out.extend_from_slice(payload);
+        out
+    }
+
+    fn payload(visit: impl FnOnce(&mut PayloadWriter) -> Result<(), FormatError>) -> Vec<u8> {
+        let mut writer = PayloadWriter(Vec::new());
+        // PayloadWriter never fails.
+        let _ = visit(&mut writer);
+        writer.0
+    }
+
+    impl<E: Element> PredictorWeights<E> {
+        /// The weight file of this predictor.
+        pub fn to_weight_file(&self) -> Vec<u8> {
+            // The visitor walk takes `&mut`; the writer only reads, so it walks a copy.
+            let mut copy = Box::new(self.clone());
+            file::<E>(self.kind(), &payload(|w| copy.visit(w)))
+        }
+    }
+
+    impl<E: Element> ClassifierWeights<E> {
+        /// The weight file of this classifier.
+        pub fn to_weight_file(&self) -> Vec<u8> {
+            let mut copy = Box::new(self.clone());
+            file::<E>(ModelKind::Classifier, &payload(|w| copy.visit(w)))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Every [`FormatError`]: the bad file, the exact error, and that a good file read into the
+    //! same weights afterwards still works (and leaves no trace of the bad one).
+
+    use super::*;
+
+    /// Writes tensors like the host writer (which needs the `std` feature).
+    struct Writer(Vec<u8>);
+
+    impl TensorVisitor for Writer {
+        fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
+            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            Ok(())
+        }
+        fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            Ok(())
+        }
+        fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
+            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            Ok(())
+        }
+    }
+
+    /// Fills tensors with distinct small values (f32), a ramp (i8) and positive scales.
+    struct Fill(u32);
+
+    impl TensorVisitor for Fill {
+        fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
+            for v in values {
+                self.0 = self.0.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                *v = (self.0 >> 8) as f32 / (1 << 24) as f32 - 0.5;
+            }
+            Ok(())
+        }
+        fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+            values.iter_mut().enumerate().for_each(|(i, v)| *v = (i % 255) as i8);
+            Ok(())
+        }
+        fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
+            values.iter_mut().enumerate().for_each(|(i, v)| *v = 0x3C00 + (i % 64) as u16);
+            Ok(())
+        }
+    }
+
+    fn file(kind: ModelKind, storage: Storage, payload: &[u8]) -> Vec<u8> {
+        let mut out = MAGIC.to_vec();
+        out.extend_from_slice(&VERSION.to_le_bytes());
+        out.extend_from_slice(&[kind as u8, storage as u8]);
+        for (_, dim) in DIMS {
+            out.extend_from_slice(&(dim as u16).to_le_bytes());
+        }
+        out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+        out.extend_from_slice(&crc32(payload).to_le_bytes());
+        out.extend_from_slice(payload);
+        out
+    }
+
+    fn predictor<E: Element>(weights: &mut PredictorWeights<E>) -> Vec<u8> {
+        weights.visit(&mut Fill(7)).unwrap();
+        let mut w = Writer(Vec::new());
+        weights.visit(&mut w).unwrap();
+        file(weights.kind(), E::STORAGE, &w.0)
+    }
+
+    fn classifier<E: Element>(weights: &mut ClassifierWeights<E>) -> Vec<u8> {
+        weights.visit(&mut Fill(9)).unwrap();
+        let mut w = Writer(Vec::new());
+        weights.visit(&mut w).unwrap();
+        file(ModelKind::Classifier, E::STORAGE, &w.0)
+    }
+
+    /// Rewrites the header's payload length and CRC to match what follows it.
+    fn refresh(file: &mut [u8]) {
+        let len = (file.len() - HEADER_LEN) as u32;
+        let crc = crc32(&file[HEADER_LEN..]);
+        file[24..28].copy_from_slice(&len.to_le_bytes());
+        file[28..32].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    struct Fixture {
+        file: Vec<u8>,
+        expected: Box<PredictorWeights<f32>>,
+        weights: Box<PredictorWeights<f32>>,
+    }
+
+    impl Fixture {
+        fn new() -> Self {
+            let mut expected = Box::new(PredictorWeights::<f32>::zeroed(true));
+            let file = predictor(&mut *expected);
+            Self { file, expected, weights: Box::new(PredictorWeights::zeroed(true)) }
+        }
+
+        /// `bad` gives `error`; the good file read next into the same weights gives them exactly.
+        fn rejects(&mut self, bad: &[u8], error: FormatError) {
+            assert_eq!(read_predictor(bad, &mut *self.weights), Err(error));
+            let header = read_predictor(&self.file, &mut *self.weights).unwrap();
+            assert_eq!((header.kind, header.storage), (ModelKind::Predictor, Storage::F32));
+            assert!(*self.weights == *self.expected, "a good read after {error:?} left other weights");
+        }
+    }
+
+    #[test]
+    fn a_written_file_reads_back_for_every_kind_and_storage() {
+        let mut f = Fixture::new();
+        assert!(read_predictor(&f.file.clone(), &mut *f.weights).is_ok());
+        assert!(*f.weights == *f.expected);
+
+        let mut simlpe = Box::new(PredictorWeights::<i8>::zeroed(false));
+        let bytes = predictor(&mut *simlpe);
+        let mut back = Box::new(PredictorWeights::<i8>::zeroed(true));
+        let header = read_predictor(&bytes, &mut *back).unwrap();
+        assert_eq!((header.kind, header.storage), (ModelKind::PredictorNoIntention, Storage::Int8));
+        assert!(*back == *simlpe);
+
+        let mut c = Box::new(ClassifierWeights::<i8>::zeroed());
+        let bytes = classifier(&mut *c);
+        let mut back = Box::new(ClassifierWeights::<i8>::zeroed());
+        assert_eq!(read_classifier(&bytes, &mut *back).unwrap().payload_len as usize, bytes.len() - HEADER_LEN);
+        assert!(*back == *c);
+    }
+
+    #[test]
+    fn every_truncation_is_too_short_a_length_mismatch_or_truncated() {
+        let mut f = Fixture::new();
+        let full = f.file.clone();
+        for len in 0..HEADER_LEN {
+            f.rejects(&full[..len], FormatError::TooShort { len });
+        }
+        let payload = full.len() - HEADER_LEN;
+        let cuts = (0..64).chain((64..payload).step_by(4_099)).chain(payload - 64..payload);
+        for cut in cuts {
+            let header_says = payload as u32;
+            f.rejects(&full[..HEADER_LEN + cut], FormatError::LengthMismatch { header: header_says, actual: cut });
+            let mut fixed = full[..HEADER_LEN + cut].to_vec();
+            refresh(&mut fixed);
+            f.rejects(&fixed, FormatError::Truncated);
+        }
+    }
+
+    #[test]
+    fn every_bit_flip_in_the_header_is_its_exact_error() {
+        let mut f = Fixture::new();
+        let good = f.file.clone();
+        let payload = (good.len() - HEADER_LEN) as u32;
+        let computed = crc32(&good[HEADER_LEN..]);
+        for byte in 0..HEADER_LEN {
+            for bit in 0..8 {
+                let mut bad = good.clone();
+                bad[byte] ^= 1 << bit;
+                let flipped = bad[byte];
+                let u16_at = |i: usize| u16::from_le_bytes([bad[i], bad[i + 1]]);
+                let u32_at = |i: usize| u32::from_le_bytes([bad[i], bad[i + 1], bad[i + 2], bad[i + 3]]);
+                let error = match byte {
+                    0..4 => FormatError::BadMagic,
+                    4..6 => FormatError::UnsupportedVersion { found: u16_at(4) },
+                    // Kind 1 (no intention embedding) is valid: its payload is 54 floats shorter.
+                    6 if flipped == 1 => FormatError::TrailingBytes { count: INTENTIONS * FEATURES * 4 },
+                    6 if flipped == 2 => FormatError::WrongKind { wanted: "predictor", found: ModelKind::Classifier },
+                    6 => FormatError::UnknownKind { found: flipped },
+                    7 if flipped == 1 => FormatError::WrongStorage { wanted: Storage::F32, found: Storage::Int8 },
+                    7 => FormatError::UnknownStorage { found: flipped },
+                    8..24 => {
+                        let (field, expected) = DIMS[(byte - 8) / 2];
+                        let found = u16_at(8 + (byte - 8) / 2 * 2);
+                        FormatError::DimensionMismatch { field, expected: expected as u16, found }
+                    }
+                    24..28 => FormatError::LengthMismatch { header: u32_at(24), actual: payload as usize },
+                    _ => FormatError::ChecksumMismatch { expected: u32_at(28), computed },
+                };
+                f.rejects(&bad, error);
+            }
+        }
+    }
+
+    #[test]
+    fn a_corrupt_payload_is_a_checksum_mismatch() {
+        let mut f = Fixture::new();
+        let expected = u32::from_le_bytes(f.file[28..32].try_into().unwrap());
+        for offset in [HEADER_LEN, HEADER_LEN + 1_000, f.file.len() - 1] {
+            let mut bad = f.file.clone();
+            bad[offset] ^= 0x10;
+            let computed = crc32(&bad[HEADER_LEN..]);
+            assert_ne!(computed, expected);
+            f.rejects(&bad, FormatError::ChecksumMismatch { expected, computed });
+        }
+    }
+
+    #[test]
+    fn wrong_version_kind_and_storage_are_named() {
+        let mut f = Fixture::new();
+        let mut v2 = f.file.clone();
+        v2[4..6].copy_from_slice(&2u16.to_le_bytes());
+        f.rejects(&v2, FormatError::UnsupportedVersion { found: 2 });
+
+        let classifier_file = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
+        f.rejects(&classifier_file, FormatError::WrongKind { wanted: "predictor", found: ModelKind::Classifier });
+        let mut c = Box::new(ClassifierWeights::<f32>::zeroed());
+        assert_eq!(
+            read_classifier(&f.file, &mut *c),
+            Err(FormatError::WrongKind { wanted: "classifier", found: ModelKind::Predictor })
+        );
+        assert!(read_classifier(&classifier_file, &mut *c).is_ok());
+
+        let int8 = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
+        f.rejects(&int8, FormatError::WrongStorage { wanted: Storage::F32, found: Storage::Int8 });
+        let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
+        assert_eq!(
+            read_predictor(&f.file, &mut *q),
+            Err(FormatError::WrongStorage { wanted: Storage::Int8, found: Storage::F32 })
+        );
+        assert!(read_predictor(&int8, &mut *q).is_ok());
+
+        let mut wrong_dims = f.file.clone();
+        wrong_dims[14..16].copy_from_slice(&60u16.to_le_bytes()); // blocks
+        f.rejects(&wrong_dims, FormatError::DimensionMismatch { field: "blocks", expected: 48, found: 60 });
+    }
+
+    #[test]
+    fn non_finite_weights_are_named_by_offset() {
+        let mut f = Fixture::new();
+        // The first f32, one in the middle, the last one.
+        let last = f.file.len() - 4;
+        for (offset, value) in
+            [(HEADER_LEN, f32::NAN), (HEADER_LEN + 4 * 20_001, f32::INFINITY), (last, -f32::INFINITY)]
+        {
+            let mut bad = f.file.clone();
+            bad[offset..offset + 4].copy_from_slice(&value.to_le_bytes());
+            refresh(&mut bad);
+            f.rejects(&bad, FormatError::NonFinite { offset });
+        }
+    }
+
+    #[test]
+    fn negative_or_non_finite_bf16_scales_are_rejected() {
+        let mut weights = Box::new(PredictorWeights::<i8>::zeroed(true));
+        let good = predictor(&mut *weights);
+        let expected = weights.clone();
+        // fc_in's scales follow its 27 × 27 i8 elements.
+        let offset = HEADER_LEN + FEATURES * FEATURES + 2 * 5;
+        assert_eq!(u16::from_le_bytes([good[offset], good[offset + 1]]), 0x3C05);
+        for bits in [0xBF80u16, 0x8001, 0x7F80, 0xFF80, 0x7FC0] {
+            let mut bad = good.clone();
+            bad[offset..offset + 2].copy_from_slice(&bits.to_le_bytes());
+            refresh(&mut bad);
+            assert_eq!(read_predictor(&bad, &mut *weights), Err(FormatError::NonFinite { offset }), "{bits:#06x}");
+            assert!(read_predictor(&good, &mut *weights).is_ok());
+            assert!(*weights == *expected);
+        }
+        // Zero and negative zero are allowed scales (an all-zero output channel).
+        for bits in [0x0000u16, 0x8000] {
+            let mut zero = good.clone();
+            zero[offset..offset + 2].copy_from_slice(&bits.to_le_bytes());
+            refresh(&mut zero);
+            assert!(read_predictor(&zero, &mut *weights).is_ok(), "{bits:#06x}");
+        }
+    }
+
+    #[test]
+    fn trailing_bytes_are_counted() {
+        let mut f = Fixture::new();
+        for count in [1, 3, 4, 1_000] {
+            let mut bad = f.file.clone();
+            bad.extend(core::iter::repeat_n(0u8, count));
+            refresh(&mut bad);
+            f.rejects(&bad, FormatError::TrailingBytes { count });
+        }
+    }
+
+    #[test]
+    fn header_errors_come_from_read_header_alone() {
+        let f = Fixture::new();
+        let header = read_header(&f.file).unwrap();
+        assert_eq!(header.payload_len as usize, f.file.len() - HEADER_LEN);
+        assert_eq!(header.checksum, crc32(&f.file[HEADER_LEN..]));
+        assert_eq!(read_header(b"IMWF"), Err(FormatError::TooShort { len: 4 }));
+        assert_eq!(read_header(&[0; HEADER_LEN]), Err(FormatError::BadMagic));
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926); // the IEEE check value
+    }
+
+    #[test]
+    fn every_error_explains_itself() {
+        let errors = [
+            (FormatError::TooShort { len: 5 }, "5 bytes"),
+            (FormatError::BadMagic, "IMWF"),
+            (FormatError::UnsupportedVersion { found: 9 }, "version 9"),
+            (FormatError::UnknownKind { found: 7 }, "kind 7"),
+            (FormatError::UnknownStorage { found: 8 }, "storage 8"),
+            (FormatError::DimensionMismatch { field: "blocks", expected: 48, found: 12 }, "blocks = 12"),
+            (FormatError::LengthMismatch { header: 10, actual: 11 }, "10 payload bytes, the file has 11"),
+            (FormatError::ChecksumMismatch { expected: 1, computed: 2 }, "0x00000001"),
+            (FormatError::WrongKind { wanted: "classifier", found: ModelKind::Predictor }, "classifier"),
+            (FormatError::WrongStorage { wanted: Storage::Int8, found: Storage::F32 }, "Int8"),
+            (FormatError::Truncated, "ends before"),
+            (FormatError::TrailingBytes { count: 3 }, "3 bytes left"),
+            (FormatError::NonFinite { offset: 40 }, "byte 40"),
+        ];
+        for (error, text) in errors {
+            assert!(error.to_string().contains(text), "{error:?}: {error}");
+            let _: &dyn core::error::Error = &error;
+        }
+    }
+}

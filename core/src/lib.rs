@@ -1,0 +1,94 @@
+//! IntentMotion for microcontrollers: predicts where a person's body and right hand will be over
+//! the next 0.33–0.83 s, and whether they intend to hand an object over — `no_std`, no heap, no
+//! `unsafe`, no panics.
+//!
+//! # Architecture tour
+//! The model is siMLPe with an intention embedding (Gómez-Izquierdo et al., IROS 2025). Data flows
+//! one way through one file per model part:
+//!
+//! | file | part | shapes |
+//! |---|---|---|
+//! | [`dims`] | the fixed sizes | 50 frames in, 10 out, 27 features, 48 blocks |
+//! | [`window`] | validated input ([`Window`]) and [`Intention`] | `[50][27]` metres |
+//! | [`dct`] | DCT-II over time and the 10 used IDCT rows | `[50][50]`, `[10][50]` |
+//! | [`linear`] | the single matrix-product kernel, [`Matrix`], [`Linear`] | `[R][IN]·[IN][OUT]` |
+//! | [`norm`] | LayerNorm over features + residual add | `[27][50]` |
+//! | [`element`] | weight storage: `f32` or `i8` + per-channel scale | |
+//! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
+//! | [`backbone`] | DCT → fc_in → 48 blocks → fc_out, [`Scratch`] | `[50][27]` |
+//! | [`predictor`] | 10-frame forward, 25-frame rollout | `[10][27]`, `[25][27]` |
+//! | [`classifier`] | mean-pooled head, mode of 3 over a rollout | `[2]` logits |
+//! | [`format`] | the weight file, its only parser | |
+//!
+//! Weights are plain structs: on a microcontroller the root crate `intentmotion` generates them as
+//! `static` tables in flash from a weight file; on a host they are read from a file into a `Box`.
+//! All working memory is caller-owned ([`Scratch`], [`RolloutScratch`]), so a forward pass uses
+//! no heap and a small, fixed stack.
+//!
+//! Every product accumulates in the same order on every target, so a Cortex-M4F and an x86 host
+//! produce bit-identical predictions (checked in CI under QEMU).
+//!
+//! # Example
+//! ```
+//! use intentmotion_core::{Intention, PredictorWeights, Scratch, Window, FEATURES, FRAMES_IN};
+//!
+//! // A zero-initialised predictor predicts "the person stays where they were last seen",
+//! // which is also where siMLPe's training starts from.
+//! let weights: Box<PredictorWeights<f32>> = Box::new(PredictorWeights::zeroed(true));
+//! let mut frames = [[0.0f32; FEATURES]; FRAMES_IN];
+//! for (t, frame) in frames.iter_mut().enumerate() {
+//!     frame[0] = 0.01 * t as f32; // the nose drifts along x
+//! }
+//! let window = Window::new(frames)?;
+//! let mut scratch = Scratch::new();
+//! let next = weights.forward(&window, Intention::Collaborative, &mut scratch);
+//! assert_eq!(next[9], frames[FRAMES_IN - 1]);
+//! # Ok::<(), intentmotion_core::WindowError>(())
+//! ```
+#![cfg_attr(not(test), no_std)]
+#![forbid(unsafe_code)]
+#![deny(
+    clippy::panic,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects
+)]
+#![cfg_attr(
+    test,
+    allow(clippy::indexing_slicing, clippy::unwrap_used, clippy::arithmetic_side_effects, clippy::needless_range_loop)
+)]
+
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod backbone;
+pub mod classifier;
+#[cfg(feature = "codegen")]
+pub mod codegen;
+pub mod dct;
+pub mod dims;
+pub mod element;
+mod error;
+pub mod format;
+pub mod linear;
+pub mod norm;
+pub mod predictor;
+pub mod protocol;
+pub mod quantize;
+pub mod stream;
+pub mod weights;
+pub mod window;
+
+pub use backbone::Scratch;
+pub use classifier::{Classification, LabelledRollout};
+pub use dims::*;
+pub use element::Element;
+pub use error::WindowError;
+pub use format::{FormatError, ModelKind, Storage};
+pub use linear::{Linear, Matrix};
+pub use predictor::RolloutScratch;
+pub use protocol::{ProtocolError, Session};
+pub use stream::{FrameStream, StreamConfig, StreamError};
+pub use weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights};
+pub use window::{Intention, PLAUSIBLE_LIMIT_M, Window};

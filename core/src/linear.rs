@@ -1,0 +1,224 @@
+//! The one matrix-product kernel, and the two layer types built on it.
+//!
+//! Every product in the model — DCT, fc_in, the 48 temporal layers, fc_out, the IDCT rows and
+//! the classifier head — is `out[r][o] = Σ_i a[r][i] · b[i][o]` with the sum taken in order
+//! `i = 0, 1, …` starting from `0.0`, each term rounded to f32 and added separately (Rust
+//! never fuses a multiply and an add). That single accumulation order is what makes a
+//! host build and a Cortex-M4F build produce bit-identical outputs, however each target's
+//! compiler schedules or vectorises the independent outputs.
+
+use crate::element::Element;
+
+/// Output rows computed together (register blocking over rows: each weight load is reused this often).
+pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 4 };
+/// Output columns computed together; 0 = all of them (hosts: the compiler vectorises across
+/// outputs). On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators, 5 weights and 1 activation
+/// in the 32 single-precision registers: 10 loads + 25 `vmla` per 25 multiply-adds (measured
+/// with the other tilings 4×5, 3×5, 3×6, 3×7, 4×6: this one executes the fewest instructions).
+pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 0 };
+
+/// `out[r][o] = Σ_i a[r][i] · widen(b[i][o])`, summed in order of `i`.
+///
+/// Shapes: `a` R×I (rows of activations), `b` I×O (input-major weights), `out` R×O.
+#[inline]
+pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
+    a: &[[f32; I]; R],
+    b: &[[E; O]; I],
+    out: &mut [[f32; O]; R],
+) {
+    matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS>(a, b, out);
+}
+
+/// [`matmul`] with an explicit tiling. Every tiling computes every output with the same sum in
+/// the same order, so all tilings give bit-identical results (tested).
+#[inline]
+pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, const TR: usize, const TC: usize>(
+    a: &[[f32; I]; R],
+    b: &[[E; O]; I],
+    out: &mut [[f32; O]; R],
+) {
+    let (a_tiles, a_rest) = a.as_chunks::<TR>();
+    let (out_tiles, out_rest) = out.as_chunks_mut::<TR>();
+    for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
+        row_tile::<E, TR, I, O, TC>(a_tile, b, out_tile);
+    }
+    // The remaining rows (fewer than TR): pairs, then a single row.
+    let (a_pairs, a_single) = a_rest.as_chunks::<2>();
+    let (out_pairs, out_single) = out_rest.as_chunks_mut::<2>();
+    for (a_pair, out_pair) in a_pairs.iter().zip(out_pairs) {
+        row_tile::<E, 2, I, O, TC>(a_pair, b, out_pair);
+    }
+    for (a_row, out_row) in a_single.iter().zip(out_single) {
+        row_tile::<E, 1, I, O, TC>(core::array::from_ref(a_row), b, core::array::from_mut(out_row));
+    }
+}
+
+/// `T` output rows: all columns at once (`TC == 0`), or `TC` at a time plus single remainders.
+#[inline(always)]
+fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize>(
+    a: &[[f32; I]; T],
+    b: &[[E; O]; I],
+    out: &mut [[f32; O]; T],
+) {
+    if TC == 0 {
+        tile::<E, T, I, O, O>(a, b, 0, out);
+        return;
+    }
+    let full = O.checked_div(TC).unwrap_or(0);
+    for j in 0..full {
+        tile::<E, T, I, O, TC>(a, b, j.saturating_mul(TC), out);
+    }
+    for c in full.saturating_mul(TC)..O {
+        tile::<E, T, I, O, 1>(a, b, c, out);
+    }
+}
+
+/// The register tile: `out[t][c0 + c] = Σ_i a[t][i] · b[i][c0 + c]` for `t < T`, `c < C`.
+#[inline(always)]
+fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize>(
+    a: &[[f32; I]; T],
+    b: &[[E; O]; I],
+    c0: usize,
+    out: &mut [[f32; O]; T],
+) {
+    let mut acc = [[0.0f32; C]; T];
+    for (i, b_row) in b.iter().enumerate() {
+        let Some(w) = b_row.get(c0..).and_then(<[E]>::first_chunk::<C>) else { return };
+        for (acc_row, a_row) in acc.iter_mut().zip(a) {
+            let x = a_row.get(i).copied().unwrap_or(0.0);
+            for (sum, &w) in acc_row.iter_mut().zip(w) {
+                *sum += x * w.widen();
+            }
+        }
+    }
+    for (out_row, acc_row) in out.iter_mut().zip(&acc) {
+        if let Some(dst) = out_row.get_mut(c0..).and_then(<[f32]>::first_chunk_mut::<C>) {
+            *dst = *acc_row;
+        }
+    }
+}
+
+/// A bias-free linear map `IN → OUT`, stored input-major: `weight[i][o]` is PyTorch's
+/// `weight[o][i]`, so one input's weights for consecutive outputs are contiguous.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Matrix<E: Element, const IN: usize, const OUT: usize> {
+    /// `[IN][OUT]` weight elements.
+    pub weight: [[E; OUT]; IN],
+    /// Per-output-channel scales (`()` for f32).
+    pub scales: E::Scales<OUT>,
+}
+
+impl<E: Element, const IN: usize, const OUT: usize> Matrix<E, IN, OUT> {
+    /// The all-zero matrix.
+    pub fn zeroed() -> Self {
+        Self { weight: [[E::ZERO; OUT]; IN], scales: E::unit_scales() }
+    }
+
+    /// `out[r] = self · input[r]` for each of the `R` rows: `[R][IN] → [R][OUT]`.
+    #[inline]
+    pub fn apply<const R: usize>(&self, input: &[[f32; IN]; R], out: &mut [[f32; OUT]; R]) {
+        matmul(input, &self.weight, out);
+        for row in out.iter_mut() {
+            E::rescale(row, &self.scales);
+        }
+    }
+}
+
+/// A linear layer `y = W x + b`, applied to each row of its input.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Linear<E: Element, const IN: usize, const OUT: usize> {
+    /// `W`, input-major.
+    pub matrix: Matrix<E, IN, OUT>,
+    /// `b`: `[OUT]`, always f32.
+    pub bias: [f32; OUT],
+}
+
+impl<E: Element, const IN: usize, const OUT: usize> Linear<E, IN, OUT> {
+    /// The all-zero layer.
+    pub fn zeroed() -> Self {
+        Self { matrix: Matrix::zeroed(), bias: [0.0; OUT] }
+    }
+
+    /// `out[r] = W input[r] + b` for each of the `R` rows: `[R][IN] → [R][OUT]`.
+    #[inline]
+    pub fn apply<const R: usize>(&self, input: &[[f32; IN]; R], out: &mut [[f32; OUT]; R]) {
+        self.matrix.apply(input, out);
+        for row in out.iter_mut() {
+            for (value, bias) in row.iter_mut().zip(&self.bias) {
+                *value += *bias;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matmul_matches_a_hand_computed_product() {
+        let a = [[1.0, 2.0], [3.0, 4.0], [-1.0, 0.5]];
+        let b = [[1.0, 0.0, 2.0], [0.0, 1.0, -1.0]];
+        let mut out = [[0.0; 3]; 3];
+        matmul(&a, &b, &mut out);
+        assert_eq!(out, [[1.0, 2.0, 0.0], [3.0, 4.0, 2.0], [-1.0, 0.5, -2.5]]);
+    }
+
+    /// The host tiling, the Cortex-M4F tiling and an untiled reference agree bit for bit on
+    /// every shape the model uses.
+    #[test]
+    fn all_tilings_are_bit_identical() {
+        fn check<const R: usize, const I: usize, const O: usize>() {
+            let a: [[f32; I]; R] =
+                core::array::from_fn(|r| core::array::from_fn(|i| ((r * 31 + i * 17) % 23) as f32 * 0.37 - 4.1));
+            let b: [[f32; O]; I] =
+                core::array::from_fn(|i| core::array::from_fn(|o| ((i * 13 + o * 7) % 19) as f32 * 0.11 - 1.3));
+            let mut reference = [[0.0f32; O]; R];
+            for r in 0..R {
+                for o in 0..O {
+                    let mut sum = 0.0f32;
+                    for i in 0..I {
+                        sum += a[r][i] * b[i][o];
+                    }
+                    reference[r][o] = sum;
+                }
+            }
+            let bits = |m: &[[f32; O]; R]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let mut host = [[0.0; O]; R];
+            matmul_tiled::<f32, R, I, O, 4, 0>(&a, &b, &mut host);
+            let mut mcu = [[0.0; O]; R];
+            matmul_tiled::<f32, R, I, O, 4, 5>(&a, &b, &mut mcu);
+            let mut odd = [[0.0; O]; R];
+            matmul_tiled::<f32, R, I, O, 3, 7>(&a, &b, &mut odd);
+            assert_eq!(bits(&host), bits(&reference), "host tiling {R}x{I}x{O}");
+            assert_eq!(bits(&mcu), bits(&reference), "MCU tiling {R}x{I}x{O}");
+            assert_eq!(bits(&odd), bits(&reference), "3x7 tiling {R}x{I}x{O}");
+        }
+        check::<27, 50, 50>(); // temporal layers
+        check::<50, 50, 27>(); // DCT
+        check::<50, 27, 27>(); // fc_in, fc_out
+        check::<10, 50, 27>(); // IDCT rows
+        check::<1, 27, 128>(); // head
+        check::<1, 128, 64>();
+        check::<1, 64, 2>();
+    }
+
+    #[test]
+    fn linear_adds_its_bias_to_every_row() {
+        let layer =
+            Linear::<f32, 2, 2> { matrix: Matrix { weight: [[2.0, 0.0], [0.0, 3.0]], scales: () }, bias: [0.5, -1.0] };
+        let mut out = [[0.0; 2]; 2];
+        layer.apply(&[[1.0, 1.0], [0.0, 2.0]], &mut out);
+        assert_eq!(out, [[2.5, 2.0], [0.5, 5.0]]);
+    }
+
+    #[test]
+    fn int8_matrix_scales_each_output_channel() {
+        // bf16 scales 0.5 (0x3F00) and 0.25 (0x3E80)
+        let m = Matrix::<i8, 2, 2> { weight: [[10, -20], [5, 127]], scales: [0x3F00, 0x3E80] };
+        let mut out = [[0.0; 2]; 1];
+        m.apply(&[[1.0, 2.0]], &mut out);
+        // channel 0: (10 + 10) · 0.5; channel 1: (-20 + 254) · 0.25
+        assert_eq!(out, [[10.0, 58.5]]);
+    }
+}

@@ -1,0 +1,154 @@
+//! LayerNorm over the 27 features of each DCT row, fused with the block's residual add.
+//!
+//! Biased variance, `eps = 1e-5`, per-feature gain `alpha` and offset `beta`, as siMLPe's `LN`
+//! with `norm_axis = 'spatial'`. The square root is the correctly rounded IEEE one, never an
+//! approximation (see [`sqrt`]).
+
+use crate::dims::{FEATURES, FRAMES_IN};
+
+/// LayerNorm epsilon, as in the reference implementation.
+pub const LN_EPS: f32 = 1e-5;
+
+/// The correctly rounded IEEE 754 square root: `f32::sqrt` (one `vsqrtss`) when `std` is linked,
+/// `libm::sqrtf` otherwise (software on the Cortex-M4F). Being exact, the two agree bit for bit
+/// (tested), so this choice cannot break host/MCU identity. It matters for speed on x86: libm's
+/// legacy-SSE `sqrtss` inside the AVX-vectorised LayerNorm pays an AVX→SSE transition per call,
+/// which made the LayerNorm 26× slower (6.4 µs instead of 0.24 µs per block, measured).
+#[inline(always)]
+pub fn sqrt(x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        x.sqrt()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
+/// Columns normalised together: all 50 on hosts (vectorised across columns), 5 on the
+/// Cortex-M4F so that a chunk's means and inverse deviations stay in registers. Every chunking
+/// sums over `f` in the same order, so all give bit-identical results (tested).
+pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_IN };
+
+/// `z[f][k] = (z[f][k] + beta[f]) + alpha[f] · (u[f][k] − mean_k) / sqrt(var_k + eps)`, where
+/// `mean_k` and the biased `var_k` are taken over the features `f` of column `k` of `u`, in one
+/// pass of shifted sums (shift = the column's first value, which keeps the variance exact to
+/// f32 rounding; the parity tests bound the result against a float64 reference).
+///
+/// Shapes: `z`, `u` `[FEATURES][FRAMES_IN]` (feature-major), `alpha`, `beta` `[FEATURES]`.
+pub fn add_layer_norm(
+    z: &mut [[f32; FRAMES_IN]; FEATURES],
+    u: &[[f32; FRAMES_IN]; FEATURES],
+    alpha: &[f32; FEATURES],
+    beta: &[f32; FEATURES],
+) {
+    add_layer_norm_chunked::<NORM_CHUNK>(z, u, alpha, beta);
+}
+
+/// [`add_layer_norm`] over chunks of `C` columns (`C` must divide 50).
+pub fn add_layer_norm_chunked<const C: usize>(
+    z: &mut [[f32; FRAMES_IN]; FEATURES],
+    u: &[[f32; FRAMES_IN]; FEATURES],
+    alpha: &[f32; FEATURES],
+    beta: &[f32; FEATURES],
+) {
+    const N: f32 = FEATURES as f32;
+    let chunk = |row: &[f32; FRAMES_IN], k0: usize| row.get(k0..).and_then(<[f32]>::first_chunk::<C>).copied();
+    for k0 in (0..FRAMES_IN).step_by(C.max(1)) {
+        // One pass over f (in order) of d = x - shift, shift = the column's first value:
+        // mean = shift + Σd/N, var = (Σd² − (Σd)²/N)/N, stable because the shift is a sample.
+        let shift = u.first().and_then(|row| chunk(row, k0)).unwrap_or([0.0; C]);
+        let (mut sum, mut sum_sq) = ([0.0f32; C], [0.0f32; C]);
+        for row in u {
+            for (((s, q), x), &c) in sum.iter_mut().zip(&mut sum_sq).zip(chunk(row, k0).unwrap_or([0.0; C])).zip(&shift)
+            {
+                let d = x - c;
+                *s += d;
+                *q += d * d;
+            }
+        }
+        let mut mean = [0.0f32; C];
+        let mut inv_std = [0.0f32; C];
+        for ((((m, v), &s), &q), &c) in mean.iter_mut().zip(&mut inv_std).zip(&sum).zip(&sum_sq).zip(&shift) {
+            *m = c + s / N;
+            *v = 1.0 / sqrt((q - s * s / N) / N + LN_EPS);
+        }
+        for ((z_row, u_row), (&a, &b)) in z.iter_mut().zip(u).zip(alpha.iter().zip(beta)) {
+            let Some(z_chunk) = z_row.get_mut(k0..).and_then(<[f32]>::first_chunk_mut::<C>) else { continue };
+            let x_chunk = chunk(u_row, k0).unwrap_or([0.0; C]);
+            for (((z, x), &m), &s) in z_chunk.iter_mut().zip(x_chunk).zip(&mean).zip(&inv_std) {
+                *z = (*z + b) + (x - m) * s * a;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> [[f32; FRAMES_IN]; FEATURES] {
+        core::array::from_fn(|f| core::array::from_fn(|k| ((f * 7 + k * 3) % 11) as f32 * 0.1 - 0.4))
+    }
+
+    /// Each column comes out with mean `beta` and variance ≈ `alpha²` (1 − eps/var).
+    #[test]
+    fn normalises_each_column_over_features() {
+        let u = sample();
+        let mut z = [[0.0; FRAMES_IN]; FEATURES];
+        add_layer_norm(&mut z, &u, &[1.0; FEATURES], &[0.0; FEATURES]);
+        for k in 0..FRAMES_IN {
+            let mean: f64 = (0..FEATURES).map(|f| f64::from(z[f][k])).sum::<f64>() / FEATURES as f64;
+            let var: f64 = (0..FEATURES).map(|f| (f64::from(z[f][k]) - mean).powi(2)).sum::<f64>() / FEATURES as f64;
+            assert!(mean.abs() < 1e-6, "column {k}: mean {mean}");
+            assert!((var - 1.0).abs() < 1e-3, "column {k}: var {var}");
+        }
+    }
+
+    /// `f32::sqrt` and `libm::sqrtf` are both correctly rounded: equal on every 251st bit
+    /// pattern of the non-negative floats (8.5 M values, subnormals and powers of 4 included).
+    #[test]
+    fn std_and_libm_square_roots_agree_bit_for_bit() {
+        for bits in (0..0x7F80_0000u32).step_by(251).chain([0, 1, 0x0080_0000, 0x3F80_0000, 0x4080_0000, 0x7F7F_FFFF]) {
+            let x = f32::from_bits(bits);
+            assert_eq!(x.sqrt().to_bits(), libm::sqrtf(x).to_bits(), "sqrt({x:e})");
+        }
+    }
+
+    #[test]
+    fn host_and_mcu_chunkings_are_bit_identical() {
+        let u = sample();
+        let alpha: [f32; FEATURES] = core::array::from_fn(|f| 0.5 + f as f32 * 0.05);
+        let beta: [f32; FEATURES] = core::array::from_fn(|f| f as f32 * 0.01);
+        let start: [[f32; FRAMES_IN]; FEATURES] =
+            core::array::from_fn(|f| core::array::from_fn(|k| (f + k) as f32 * 0.01));
+        let (mut a, mut b, mut c) = (start, start, start);
+        add_layer_norm_chunked::<50>(&mut a, &u, &alpha, &beta);
+        add_layer_norm_chunked::<10>(&mut b, &u, &alpha, &beta);
+        add_layer_norm_chunked::<5>(&mut c, &u, &alpha, &beta);
+        let bits = |m: &[[f32; FRAMES_IN]; FEATURES]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(bits(&a), bits(&c));
+    }
+
+    /// The claim that lets the model drop the 48 temporal biases: adding a constant to a whole
+    /// column (what a temporal-layer bias does) leaves the output unchanged up to rounding.
+    #[test]
+    fn a_per_column_constant_does_not_change_the_output() {
+        let u = sample();
+        let mut shifted = u;
+        for row in &mut shifted {
+            for (k, x) in row.iter_mut().enumerate() {
+                *x += 0.37 * k as f32 - 2.0;
+            }
+        }
+        let alpha: [f32; FEATURES] = core::array::from_fn(|f| 0.5 + f as f32 * 0.05);
+        let beta: [f32; FEATURES] = core::array::from_fn(|f| f as f32 * 0.01);
+        let (mut a, mut b) = ([[0.0; FRAMES_IN]; FEATURES], [[0.0; FRAMES_IN]; FEATURES]);
+        add_layer_norm(&mut a, &u, &alpha, &beta);
+        add_layer_norm(&mut b, &shifted, &alpha, &beta);
+        let worst = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(worst < 1e-5, "max difference {worst}");
+    }
+}

@@ -1,0 +1,88 @@
+//! Validated model inputs: a [`Window`] of 50 frames and an [`Intention`].
+
+use crate::dims::{FEATURES, FRAMES_IN, Frame};
+use crate::error::WindowError;
+
+/// Coordinates beyond this many metres from the tracker origin are treated as tracker faults.
+pub const PLAUSIBLE_LIMIT_M: f32 = 20.0;
+
+/// 50 consecutive frames, oldest first, every coordinate finite and within ±[`PLAUSIBLE_LIMIT_M`].
+///
+/// The only way to build one is through a check, so the forward pass never sees NaN or a
+/// wild value and cannot fail.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Window {
+    frames: [Frame; FRAMES_IN],
+}
+
+impl Window {
+    /// Checks `frames` and wraps them.
+    ///
+    /// # Errors
+    /// [`WindowError::NonFinite`] or [`WindowError::Implausible`] naming the first bad value.
+    pub fn new(frames: [Frame; FRAMES_IN]) -> Result<Self, WindowError> {
+        for (frame, values) in frames.iter().enumerate() {
+            check_frame(values).map_err(|(feature, value)| WindowError::at(frame, feature, value))?;
+        }
+        Ok(Self { frames })
+    }
+
+    /// Builds a window from a flat `[frame][feature]` slice of exactly `50 × 27` values.
+    ///
+    /// # Errors
+    /// [`WindowError::WrongLength`], or the errors of [`Window::new`].
+    pub fn from_flat(values: &[f32]) -> Result<Self, WindowError> {
+        if values.len() != FRAMES_IN * FEATURES {
+            return Err(WindowError::WrongLength { expected: FRAMES_IN * FEATURES, found: values.len() });
+        }
+        let mut frames = [[0.0; FEATURES]; FRAMES_IN];
+        for (frame, chunk) in frames.iter_mut().zip(values.chunks_exact(FEATURES)) {
+            frame.copy_from_slice(chunk);
+        }
+        Self::new(frames)
+    }
+
+    /// The frames, oldest first.
+    pub fn frames(&self) -> &[Frame; FRAMES_IN] {
+        &self.frames
+    }
+}
+
+/// Returns the first non-finite or implausible `(feature, value)` of a frame.
+pub(crate) fn check_frame(frame: &Frame) -> Result<(), (usize, f32)> {
+    match frame.iter().position(|v| !v.is_finite() || v.abs() > PLAUSIBLE_LIMIT_M) {
+        Some(feature) => Err((feature, frame.get(feature).copied().unwrap_or(f32::NAN))),
+        None => Ok(()),
+    }
+}
+
+/// What the person intends: the predictor's conditioning and the classifier's output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Intention {
+    /// Label 0: the person will hand the object over.
+    Collaborative = 0,
+    /// Label 1: the person will not.
+    NonCollaborative = 1,
+}
+
+impl Intention {
+    /// Both intentions, in label order.
+    pub const ALL: [Self; 2] = [Self::Collaborative, Self::NonCollaborative];
+
+    /// The label: 0 or 1.
+    pub fn label(self) -> usize {
+        self as usize
+    }
+
+    /// The intention with label `label`, if it is 0 or 1.
+    pub fn from_label(label: usize) -> Option<Self> {
+        Self::ALL.get(label).copied()
+    }
+
+    /// The mode of three labels (with two classes there is never a tie).
+    pub fn mode_of_3(labels: [Self; 3]) -> Self {
+        let non = labels.iter().filter(|&&l| l == Self::NonCollaborative).count();
+        if non >= 2 { Self::NonCollaborative } else { Self::Collaborative }
+    }
+}

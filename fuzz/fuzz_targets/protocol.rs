@@ -1,0 +1,201 @@
+//! The UART protocol as the firmware runs it: received bytes → `LineBuffer` → `Session::handle_line`.
+//!
+//! Input: byte 0 picks the setup (bit 0: start with 50 valid frames, so commands reach the
+//! models; bit 1: a non-default `StreamConfig` from bits 2..8), the rest is the received byte
+//! stream. Checked for every line, against an independent `FrameStream` fed the same requests:
+//! - the reply fits `REPLY_CAPACITY`, is one line of valid JSON;
+//! - an error reply leaves the session's stream exactly as it was (bitwise `PartialEq`), and
+//!   its code is the one the request's own error has;
+//! - an accepted frame does to the session what it does to the independent stream;
+//! - predictions and classifications are the (known) outputs of the test models: the zero
+//!   predictor repeats the window's last frame, the classifier's logits are its bias [0, 1].
+//!
+//! At most [`MAX_MODEL_CALLS`] commands per input reach the models (the rest is dropped).
+
+#![no_main]
+
+use std::sync::OnceLock;
+
+use intentmotion_core::protocol::{
+    LINE_CAPACITY, LineBuffer, ProtocolError, Query, REPLY_CAPACITY, Request, Response, Session, write_reply,
+};
+use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
+use intentmotion_core::{ClassifierWeights, FRAMES_IN, FRAMES_OUT, Intention, PredictorWeights, ROLLOUT_FRAMES};
+use intentmotion_fuzz::{Seeds, frame_line, install_seeds, skeleton};
+use libfuzzer_sys::fuzz_target;
+
+/// Commands answered by the models per input: a 25-frame pipeline costs 6 forward passes
+/// (milliseconds), the parser and the stream microseconds; past this the rest of the input is
+/// dropped, so the fuzzer spends its time on lines, not on matrix products.
+const MAX_MODEL_CALLS: usize = 3;
+
+struct Models {
+    predictor: Box<PredictorWeights<f32>>,
+    classifier: Box<ClassifierWeights<f32>>,
+}
+
+fn models() -> &'static Models {
+    static MODELS: OnceLock<Models> = OnceLock::new();
+    MODELS.get_or_init(|| {
+        let mut classifier = Box::new(ClassifierWeights::zeroed());
+        classifier.head.logits.bias = [0.0, 1.0];
+        Models { predictor: Box::new(PredictorWeights::zeroed(true)), classifier }
+    })
+}
+
+fn seeds() -> Seeds {
+    let mut seeds = Seeds::new();
+    let mut stream = String::new();
+    for k in 0..FRAMES_IN + 3 {
+        stream.push_str(&frame_line(33 * k as u64, &skeleton(k), None));
+        stream.push('\n');
+    }
+    let commands = [
+        r#"{"cmd":"predict","intention":0}"#,
+        r#"{"cmd":"predict","intention":1,"frames":25}"#,
+        r#"{"cmd":"predict"}"#,
+        r#"{"cmd":"predict","frames":25}"#,
+        r#"{"cmd":"classify"}"#,
+        r#"{"cmd":"reset"}"#,
+    ];
+    let all = commands.join("\n");
+    seeds.push(("cold-stream".into(), [b"\x00".as_slice(), stream.as_bytes(), all.as_bytes()].concat()));
+    for (i, cmd) in commands.iter().enumerate() {
+        let next = frame_line(33 * 50, &skeleton(50), Some(ALL_JOINTS & !(1 << 6)));
+        seeds.push((format!("warm-{i}"), format!("\x01{next}\n{cmd}\n").into_bytes()));
+    }
+    let bad = [
+        "{\"t\":1700,\"joints\":[NaN,1,2]}",
+        "{\"t\":-5,\"joints\":[]}",
+        "{\"t\":1700,\"t\":1800}",
+        "{\"cmd\":\"predict\",\"valid\":3}",
+        "{\"t\":1650,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,1e39]}",
+        "{\"t\":1,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],\"valid\":512}",
+        "{\"t\":1,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],\"vaild\":5}",
+        "{\"cmd\":\"predict\",\"intention\":0",
+        "{\"cmd\":\"reset\",\"x\":[[[[[[[[[[{\"a\":1}]]]]]]]]]]}",
+    ];
+    seeds.push(("bad-lines".into(), format!("\x01{}\n", bad.join("\r\n")).into_bytes()));
+    seeds.push(("gap-and-long-line".into(), {
+        let mut s = format!("\x05{}\n", frame_line(10_000, &skeleton(60), Some(3)));
+        s.push_str(&"7".repeat(LINE_CAPACITY + 10));
+        s.push_str("\n{\"cmd\":\"classify\"}\n");
+        s.into_bytes()
+    }));
+    seeds
+}
+
+fn config(mode: u8) -> StreamConfig {
+    if mode & 2 == 0 {
+        return StreamConfig::DEFAULT;
+    }
+    // period 0..=15 ms (0 is rejected: then the default), gap 0..=3 × 16 slots (48 is the largest valid).
+    let period = u32::from(mode >> 4);
+    let max_gap = usize::from((mode >> 2) & 3) * 16;
+    StreamConfig::new(period, max_gap).unwrap_or(StreamConfig::DEFAULT)
+}
+
+fn reply_of(result: &Result<Response<'_>, ProtocolError>) -> Vec<u8> {
+    let mut buf = [0u8; REPLY_CAPACITY];
+    let n = write_reply(result, &mut buf).expect("every reply fits REPLY_CAPACITY");
+    buf[..n].to_vec()
+}
+
+/// What the session must answer, computed from `shadow` (the independent stream) alone;
+/// updates `shadow` as the session must have updated its stream.
+fn expected_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
+    let classifier_logits = models().classifier.head.logits.bias;
+    let request = match Request::parse(line) {
+        Ok(request) => request,
+        Err(error) => return reply_of(&Err(error)),
+    };
+    match request {
+        Request::Frame { timestamp, joints, valid } => {
+            reply_of(&shadow.push(timestamp, &joints, valid).map(Response::Frame).map_err(ProtocolError::Stream))
+        }
+        Request::Reset => {
+            shadow.reset();
+            reply_of(&Ok(Response::Reset))
+        }
+        Request::Query(query) => {
+            let window = match shadow.window() {
+                Ok(window) => window,
+                Err(error) => return reply_of(&Err(ProtocolError::Stream(error))),
+            };
+            // The zero predictor adds +0.0 to the last frame (so a -0.0 joint comes back as 0.0).
+            let last = window.frames()[FRAMES_IN - 1].map(|v| v + 0.0);
+            // The classifier's logits are its bias: always intention 1.
+            let chosen = Intention::NonCollaborative;
+            match query {
+                Query::Classify => reply_of(&Ok(Response::Classification(intentmotion_core::Classification {
+                    intention: chosen,
+                    logits: classifier_logits,
+                }))),
+                Query::Predict { intention, rollout } => {
+                    let frames = [last; ROLLOUT_FRAMES];
+                    let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
+                    let intention = intention.unwrap_or(chosen);
+                    reply_of(&Ok(Response::Prediction { frames: &frames[..len], intention }))
+                }
+            }
+        }
+    }
+}
+
+fuzz_target!(init: install_seeds(seeds), |data: &[u8]| {
+    let Some((&mode, bytes)) = data.split_first() else {
+        return;
+    };
+    let m = models();
+    let config = config(mode);
+    let mut session = Box::new(Session::new(&*m.predictor, &*m.classifier, config));
+    let mut shadow = FrameStream::new(config);
+    if mode & 1 != 0 {
+        for k in 0..FRAMES_IN {
+            let t = 33 * k as u64;
+            let request = Request::Frame { timestamp: t, joints: skeleton(k), valid: ALL_JOINTS };
+            session.execute(request).expect("a valid frame is accepted");
+            shadow.push(t, &skeleton(k), ALL_JOINTS).expect("a valid frame is accepted");
+        }
+    }
+    let mut lines = LineBuffer::<LINE_CAPACITY>::new();
+    let mut buf = [0u8; REPLY_CAPACITY];
+    let mut model_calls = 0;
+    for &byte in bytes {
+        if model_calls >= MAX_MODEL_CALLS {
+            break;
+        }
+        let Some(line) = lines.push(byte) else {
+            continue;
+        };
+        let before = session.stream().clone();
+        let (got, expected) = match line {
+            Err(error) => {
+                assert_eq!(error, ProtocolError::LineTooLong { limit: LINE_CAPACITY });
+                let reply = reply_of(&Err(error));
+                (reply.clone(), reply)
+            }
+            Ok(line) => {
+                assert!(line.len() <= LINE_CAPACITY && !line.is_empty() && !line.contains(&b'\n'));
+                let expected = expected_reply(line, &mut shadow);
+                let n = session.handle_line(line, &mut buf).expect("every reply fits REPLY_CAPACITY");
+                (buf[..n].to_vec(), expected)
+            }
+        };
+        assert_eq!(
+            String::from_utf8_lossy(&got),
+            String::from_utf8_lossy(&expected),
+            "the session's reply differs from the independent model's"
+        );
+        let (body, newline) = got.split_at(got.len() - 1);
+        assert!(newline == b"\n" && !body.contains(&b'\n'), "one reply line");
+        let json: serde_json::Value = serde_json::from_slice(body).expect("the reply is valid JSON");
+        if json.get("error").is_some() {
+            assert_eq!(session.stream(), &before, "a rejected line changed the stream");
+        }
+        assert_eq!(session.stream(), &shadow, "the session's stream differs from the independent one");
+        if json.get("prediction").is_some() || json.get("logits").is_some() {
+            model_calls += 1;
+        }
+    }
+});

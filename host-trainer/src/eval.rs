@@ -1,0 +1,275 @@
+//! Evaluation: 25-frame rollouts of `core`'s f32 forward pass over every 50 + 25 window of a set
+//! of trials, per fold, with the true intention and with the classifier's, and the zero- and
+//! constant-velocity baselines through the same metric code ([`crate::metrics`]).
+//!
+//! A window's true intention is the mode of its first 10 target frames' labels, a tie giving 0
+//! ([`crate::data::windows`]); the classifier's is the mode of its 3 rollout-step labels
+//! (`ClassifierWeights::rollout_with`). Windows are split over threads in contiguous chunks and
+//! the per-thread sums are merged in chunk order, so the result does not depend on timing.
+
+use std::fmt;
+
+use intentmotion_core::{
+    ClassifierWeights, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Window, WindowError,
+};
+
+use crate::data::{Trial, WindowSpec, Windows, windows};
+use crate::metrics::{Confusion, IntentionMetrics, MotionAccumulator, MotionMetrics, constant_velocity, zero_velocity};
+
+/// What to evaluate.
+#[derive(Clone, Copy)]
+pub struct Models<'a> {
+    /// The predictor (rolled out with the true intention, and with the classifier's).
+    pub predictor: Option<&'a PredictorWeights<f32>>,
+    /// The classifier (its intention metrics; without a predictor it is rolled out on its own
+    /// motion output).
+    pub classifier: Option<&'a ClassifierWeights<f32>>,
+}
+
+/// Evaluation settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EvalConfig {
+    /// The hand joint of the right-hand metrics.
+    pub hand: usize,
+    /// Frames between windows.
+    pub stride: usize,
+    /// Threads.
+    pub threads: usize,
+    /// Windows per fold whose hand trajectories are kept for plots.
+    pub keep_trajectories: usize,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self { hand: intentmotion_core::RIGHT_WRIST, stride: 1, threads: 2, keep_trajectories: 4 }
+    }
+}
+
+/// One window's hand path, for plots: observed, true and predicted (true intention), metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    /// The trial's name.
+    pub trial: String,
+    /// First input frame in the trial.
+    pub start: usize,
+    /// The hand over the 50 input frames.
+    pub observed: Vec<[f32; 3]>,
+    /// The hand over the 25 target frames.
+    pub truth: Vec<[f32; 3]>,
+    /// The predicted hand (true-intention rollout; the constant-velocity baseline without a
+    /// predictor).
+    pub predicted: Vec<[f32; 3]>,
+}
+
+/// The results of one fold.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FoldReport {
+    /// The fold.
+    pub fold: usize,
+    /// Windows evaluated.
+    pub windows: usize,
+    /// The predictor rolled out with the true intention.
+    pub true_intention: Option<MotionMetrics>,
+    /// The predictor rolled out with the classifier's labels.
+    pub classifier_intention: Option<MotionMetrics>,
+    /// The classifier's labels against the true ones.
+    pub intention: Option<IntentionMetrics>,
+    /// The zero-velocity baseline.
+    pub zero_velocity: MotionMetrics,
+    /// The constant-velocity baseline.
+    pub constant_velocity: MotionMetrics,
+    /// A few windows' hand paths.
+    pub trajectories: Vec<Trajectory>,
+}
+
+/// Why a set of trials could not be evaluated.
+#[derive(Debug)]
+pub enum EvalError {
+    /// No trial is long enough for a 75-frame window.
+    NoWindows,
+    /// The hand joint is not one of the 9.
+    BadHand(usize),
+    /// A window is not a valid model input (a coordinate beyond ±20 m).
+    BadWindow {
+        /// The trial.
+        trial: String,
+        /// The window's first frame.
+        start: usize,
+        /// What is wrong.
+        error: WindowError,
+    },
+}
+
+impl fmt::Display for EvalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NoWindows => write!(f, "no evaluation windows: every trial is shorter than 75 frames"),
+            Self::BadHand(j) => write!(f, "hand joint {j} is not one of the {JOINTS} joints"),
+            Self::BadWindow { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
+        }
+    }
+}
+
+impl std::error::Error for EvalError {}
+
+/// Per-thread sums.
+#[derive(Default)]
+struct Sums {
+    true_intention: MotionAccumulator,
+    classifier_intention: MotionAccumulator,
+    confusion: Confusion,
+    zero_velocity: MotionAccumulator,
+    constant_velocity: MotionAccumulator,
+}
+
+impl Sums {
+    fn merge(&mut self, other: &Self) {
+        self.true_intention.merge(&other.true_intention);
+        self.classifier_intention.merge(&other.classifier_intention);
+        self.confusion.merge(&other.confusion);
+        self.zero_velocity.merge(&other.zero_velocity);
+        self.constant_velocity.merge(&other.constant_velocity);
+    }
+}
+
+/// Evaluates every fold present in `trials`, in ascending fold order.
+///
+/// # Errors
+/// No windows at all, an invalid window, or a hand joint ≥ 9.
+pub fn evaluate(trials: &[Trial], models: Models<'_>, cfg: &EvalConfig) -> Result<Vec<FoldReport>, EvalError> {
+    if cfg.hand >= JOINTS {
+        return Err(EvalError::BadHand(cfg.hand));
+    }
+    let mut folds: Vec<usize> = trials.iter().map(|t| t.fold).collect();
+    folds.sort_unstable();
+    folds.dedup();
+    let mut reports = Vec::new();
+    for fold in folds {
+        let fold_trials: Vec<Trial> = trials.iter().filter(|t| t.fold == fold).cloned().collect();
+        let w = windows(&fold_trials, WindowSpec { stride: cfg.stride, ..WindowSpec::EVAL });
+        if !w.is_empty() {
+            reports.push(evaluate_windows(fold, &fold_trials, &w, models, cfg)?);
+        }
+    }
+    if reports.is_empty() { Err(EvalError::NoWindows) } else { Ok(reports) }
+}
+
+/// Evaluates the 50 + 25 windows `w` cut from `trials` as fold `fold`.
+fn evaluate_windows(
+    fold: usize,
+    trials: &[Trial],
+    w: &Windows,
+    models: Models<'_>,
+    cfg: &EvalConfig,
+) -> Result<FoldReport, EvalError> {
+    let n = w.len();
+    let chunk = n.div_ceil(cfg.threads.max(1)).max(1);
+    let ranges: Vec<std::ops::Range<usize>> = (0..n).step_by(chunk).map(|s| s..(s + chunk).min(n)).collect();
+    let results: Vec<Result<Sums, EvalError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = ranges
+            .iter()
+            .map(|range| {
+                let range = range.clone();
+                scope.spawn(move || evaluate_range(trials, w, range, models, cfg.hand))
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|payload| std::panic::resume_unwind(payload))).collect()
+    });
+    let mut sums = Sums::default();
+    for r in results {
+        sums.merge(&r?);
+    }
+    let keep = cfg.keep_trajectories.min(n);
+    let trajectories = (0..keep)
+        .map(|k| {
+            let i = (2 * k + 1) * n / (2 * keep);
+            trajectory(trials, w, i, models.predictor, cfg.hand)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(FoldReport {
+        fold,
+        windows: n,
+        true_intention: models.predictor.map(|_| sums.true_intention.finish()),
+        classifier_intention: models.predictor.and(models.classifier).map(|_| sums.classifier_intention.finish()),
+        intention: models.classifier.map(|_| sums.confusion.finish()),
+        zero_velocity: sums.zero_velocity.finish(),
+        constant_velocity: sums.constant_velocity.finish(),
+        trajectories,
+    })
+}
+
+/// The model input of window `i`, or an error naming it.
+fn window(trials: &[Trial], w: &Windows, i: usize) -> Result<Window, EvalError> {
+    Window::from_flat(w.input(i).as_flattened()).map_err(|error| EvalError::BadWindow {
+        trial: trials.get(w.trial_indices()[i]).map(|t| t.name.clone()).unwrap_or_default(),
+        start: w.starts()[i],
+        error,
+    })
+}
+
+fn intention_of(label: u8) -> Intention {
+    if label == 1 { Intention::NonCollaborative } else { Intention::Collaborative }
+}
+
+fn evaluate_range(
+    trials: &[Trial],
+    w: &Windows,
+    range: std::ops::Range<usize>,
+    models: Models<'_>,
+    hand: usize,
+) -> Result<Sums, EvalError> {
+    let mut sums = Sums::default();
+    let mut scratch = Box::new(RolloutScratch::new());
+    for i in range {
+        let (input, truth) = (w.input(i), w.target(i));
+        let label = w.intentions()[i];
+        sums.zero_velocity.add(&zero_velocity(input, truth.len()), truth, hand);
+        sums.constant_velocity.add(&constant_velocity(input, truth.len()), truth, hand);
+        if models.predictor.is_none() && models.classifier.is_none() {
+            continue;
+        }
+        let win = window(trials, w, i)?;
+        if let Some(p) = models.predictor {
+            sums.true_intention.add(&p.rollout(&win, intention_of(label), &mut scratch), truth, hand);
+        }
+        if let Some(c) = models.classifier {
+            let labelled = match models.predictor {
+                Some(p) => {
+                    let labelled = c.rollout_with(p, &win, &mut scratch);
+                    sums.classifier_intention.add(&labelled.frames, truth, hand);
+                    labelled
+                }
+                None => c.self_rollout(&win, &mut scratch),
+            };
+            sums.confusion.add(usize::from(label), labelled.intention.label());
+        }
+    }
+    Ok(sums)
+}
+
+fn hand_path(frames: &[Frame], hand: usize) -> Vec<[f32; 3]> {
+    frames.iter().map(|f| [f[3 * hand], f[3 * hand + 1], f[3 * hand + 2]]).collect()
+}
+
+fn trajectory(
+    trials: &[Trial],
+    w: &Windows,
+    i: usize,
+    predictor: Option<&PredictorWeights<f32>>,
+    hand: usize,
+) -> Result<Trajectory, EvalError> {
+    let (input, truth) = (w.input(i), w.target(i));
+    let predicted = match predictor {
+        Some(p) => p
+            .rollout(&window(trials, w, i)?, intention_of(w.intentions()[i]), &mut Box::new(RolloutScratch::new()))
+            .to_vec(),
+        None => constant_velocity(input, truth.len()),
+    };
+    Ok(Trajectory {
+        trial: trials.get(w.trial_indices()[i]).map(|t| t.name.clone()).unwrap_or_default(),
+        start: w.starts()[i],
+        observed: hand_path(input, hand),
+        truth: hand_path(truth, hand),
+        predicted: hand_path(&predicted, hand),
+    })
+}

@@ -1,0 +1,23 @@
+//! Host side of IntentMotion-rs: PyTorch checkpoint import, data readers, training,
+//! evaluation and weight files. The `intentmotion` binary is a thin CLI over these modules.
+//!
+//! ```text
+//! data/ (CSV | IRI | synthetic → windows)
+//!   → model (candle, = core's forward) + loss → train (Adam, cosine, shards)   → core weights
+//!   → eval (core rollouts, baselines) → metrics → report (JSON, markdown) + plot (PNG)
+//! ablation: the paper's rows, each trained and evaluated
+//! ```
+
+pub mod ablation;
+pub mod data;
+pub mod eval;
+pub mod import;
+pub mod init;
+pub mod loss;
+pub mod metrics;
+pub mod model;
+pub mod model_file;
+pub mod plot;
+pub mod pth;
+pub mod report;
+pub mod train;

@@ -1,0 +1,589 @@
+//! The training loop: shuffled batches of 50 + 10 windows, random time reversal, Adam with L2
+//! weight decay (PyTorch `Adam(weight_decay)` semantics) and a cosine learning rate.
+//!
+//! Deterministic: the batch order, the reversal coins and (through [`crate::init`]) the initial
+//! weights all come from the seed; candle's CPU kernels are deterministic for a fixed thread
+//! count, so the same command gives the same weights.
+
+use std::fmt;
+use std::time::Instant;
+
+use candle_core::{Device, Tensor, Var};
+use indicatif::{ProgressBar, ProgressStyle};
+use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, INTENTIONS, PredictorWeights};
+use rand::Rng;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use crate::data::{WindowSpec, Windows};
+use crate::loss::{self, LossConfig, Normalisers, Targets, Terms};
+use crate::model::{Classifier, Predictor};
+
+/// Adam's hyper-parameters (PyTorch defaults).
+pub const BETA1: f32 = 0.9;
+/// Second-moment decay.
+pub const BETA2: f32 = 0.999;
+/// Denominator epsilon.
+pub const ADAM_EPS: f32 = 1e-8;
+
+/// Which point the hand should reach in `L_c`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EndEffectorFrame {
+    /// The end effector at the window's last target frame (the paper's `L_r`).
+    LastTarget,
+    /// At the last observed frame (causal; see [`Windows::end_effectors`]).
+    LastInput,
+}
+
+/// How the classifier's cross-entropy weighs the two classes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClassWeighting {
+    /// Every sample weighs 1 (PyTorch's default).
+    None,
+    /// `w_c = N / (2 N_c)` over the training windows (scikit-learn's "balanced").
+    Balanced,
+}
+
+/// A training run's settings; [`TrainConfig::default`] is the paper's recipe.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrainConfig {
+    /// Iterations (batches).
+    pub iters: usize,
+    /// Windows per batch.
+    pub batch: usize,
+    /// Learning rate at iteration 0.
+    pub lr_max: f64,
+    /// Learning rate at the last iteration.
+    pub lr_min: f64,
+    /// L2 weight decay, added to the gradient.
+    pub weight_decay: f32,
+    /// Seed of the initial weights, the batch order and the reversals.
+    pub seed: u64,
+    /// Probability of reversing a 60-frame window in time.
+    pub reverse_p: f64,
+    /// The motion loss terms.
+    pub losses: LossConfig,
+    /// The point `L_c` pulls the hand to.
+    pub end_effector: EndEffectorFrame,
+    /// Classifier only: cross-entropy class weights.
+    pub class_weighting: ClassWeighting,
+    /// Threads: each computes the loss and gradients of one shard of the batch (the weights
+    /// depend on this number only through f32 rounding of the gradient sum).
+    pub threads: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            iters: 5000,
+            batch: 256,
+            lr_max: 1e-2,
+            lr_min: 1e-5,
+            weight_decay: 1e-4,
+            seed: 888,
+            reverse_p: 0.5,
+            losses: LossConfig::FULL,
+            end_effector: EndEffectorFrame::LastTarget,
+            class_weighting: ClassWeighting::None,
+            threads: 2,
+        }
+    }
+}
+
+/// Cosine annealing from `lr_max` at iteration 0 to `lr_min` at iteration `iters − 1`.
+pub fn cosine_lr(cfg: &TrainConfig, iteration: usize) -> f64 {
+    let progress = if cfg.iters > 1 { iteration as f64 / (cfg.iters - 1) as f64 } else { 1.0 };
+    cfg.lr_min + 0.5 * (cfg.lr_max - cfg.lr_min) * (1.0 + (std::f64::consts::PI * progress).cos())
+}
+
+/// Why training stopped.
+#[derive(Debug)]
+pub enum TrainError {
+    /// A tensor operation failed.
+    Candle(candle_core::Error),
+    /// No training window (every trial shorter than 60 frames).
+    NoWindows,
+    /// Every loss term is switched off.
+    NoLoss,
+    /// The loss became NaN or infinite; training never continues past it.
+    NonFinite {
+        /// The iteration (0-based).
+        iteration: usize,
+        /// The terms and their values.
+        terms: String,
+    },
+}
+
+impl fmt::Display for TrainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Candle(e) => write!(f, "tensor error: {e}"),
+            Self::NoWindows => write!(f, "no training windows: every training trial is shorter than 60 frames"),
+            Self::NoLoss => write!(f, "every loss term is switched off"),
+            Self::NonFinite { iteration, terms } => {
+                write!(f, "loss is not finite at iteration {iteration} ({terms}); stopping (try a lower --lr)")
+            }
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+impl From<candle_core::Error> for TrainError {
+    fn from(e: candle_core::Error) -> Self {
+        Self::Candle(e)
+    }
+}
+
+/// Adam with PyTorch's `Adam(weight_decay)` update, on host copies of the parameters:
+/// `g += wd·p; m = β1 m + (1−β1) g; v = β2 v + (1−β2) g²;`
+/// `p −= lr/(1−β1ᵗ) · m / (sqrt(v)/sqrt(1−β2ᵗ) + eps)`.
+#[derive(Clone, Debug)]
+pub struct Adam {
+    /// Weight decay.
+    pub weight_decay: f32,
+    step: i32,
+    /// Per parameter: (value, first moment, second moment).
+    state: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+}
+
+impl Adam {
+    /// State for `vars` (their current values are the starting point).
+    ///
+    /// # Errors
+    /// candle's.
+    pub fn new(vars: &[&Var], weight_decay: f32) -> candle_core::Result<Self> {
+        let state = vars
+            .iter()
+            .map(|v| {
+                let p = v.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+                let n = p.len();
+                Ok((p, vec![0.0; n], vec![0.0; n]))
+            })
+            .collect::<candle_core::Result<_>>()?;
+        Ok(Self { weight_decay, step: 0, state })
+    }
+
+    /// One update of every parameter with its gradient (`grads[i]` flat, as `vars[i]`; a
+    /// parameter without a gradient is left alone, as in PyTorch).
+    ///
+    /// # Errors
+    /// candle's, or a gradient of the wrong length.
+    pub fn step(&mut self, vars: &[&Var], grads: &[Option<Vec<f32>>], lr: f64) -> candle_core::Result<()> {
+        self.step += 1;
+        let bias1 = 1.0 - BETA1.powi(self.step);
+        let bias2_sqrt = (1.0 - BETA2.powi(self.step)).sqrt();
+        let step_size = lr as f32 / bias1;
+        for ((var, grad), (p, m, v)) in vars.iter().zip(grads).zip(&mut self.state) {
+            let Some(grad) = grad else { continue };
+            if grad.len() != p.len() {
+                return Err(candle_core::Error::Msg(format!("gradient of {} values for {}", grad.len(), p.len())));
+            }
+            for (((p, m), v), &g) in p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(grad) {
+                let g = g + self.weight_decay * *p;
+                *m = BETA1 * *m + (1.0 - BETA1) * g;
+                *v = BETA2 * *v + (1.0 - BETA2) * g * g;
+                *p -= step_size * *m / (v.sqrt() / bias2_sqrt + ADAM_EPS);
+            }
+            var.set(&Tensor::from_slice(p, var.shape(), var.device())?)?;
+        }
+        Ok(())
+    }
+}
+
+/// The network being trained.
+#[derive(Clone, Debug)]
+pub enum Net {
+    /// A motion predictor.
+    Predictor(Predictor),
+    /// An intention classifier.
+    Classifier(Classifier),
+}
+
+impl Net {
+    /// The trainable parameters.
+    pub fn vars(&self) -> Vec<&Var> {
+        match self {
+            Self::Predictor(p) => p.vars(),
+            Self::Classifier(c) => c.vars(),
+        }
+    }
+
+    /// The loss terms of one batch (`inputs` `[B, 50, 27]`).
+    ///
+    /// # Errors
+    /// candle's.
+    pub fn terms(&self, losses: &LossConfig, inputs: &Tensor, targets: &Targets) -> candle_core::Result<Terms> {
+        match self {
+            Self::Predictor(p) => loss::motion_terms(losses, &p.forward(inputs, &targets.labels)?, targets),
+            Self::Classifier(c) => {
+                let (logits, motion) = c.forward(inputs)?;
+                let mut terms = loss::motion_terms(losses, &motion, targets)?;
+                terms.push(("ce", loss::cross_entropy(&logits, targets)?));
+                Ok(terms)
+            }
+        }
+    }
+}
+
+/// The loss history of a run: one row per iteration.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct History {
+    /// Names of the terms, in column order (the total is not among them).
+    pub terms: Vec<&'static str>,
+    /// Per iteration: total loss.
+    pub total: Vec<f32>,
+    /// Per iteration: each term's value, in `terms` order.
+    pub values: Vec<Vec<f32>>,
+    /// Per iteration: the learning rate used.
+    pub lr: Vec<f64>,
+    /// Wall-clock seconds of the whole run.
+    pub seconds: f64,
+}
+
+impl History {
+    /// Mean total loss over the first `n` iterations.
+    pub fn head_mean(&self, n: usize) -> f32 {
+        mean(self.total.iter().take(n))
+    }
+
+    /// Mean total loss over the last `n` iterations.
+    pub fn tail_mean(&self, n: usize) -> f32 {
+        mean(self.total.iter().rev().take(n))
+    }
+}
+
+fn mean<'a>(values: impl Iterator<Item = &'a f32>) -> f32 {
+    let (sum, n) = values.fold((0.0f64, 0usize), |(s, n), &v| (s + f64::from(v), n + 1));
+    if n == 0 { f32::NAN } else { (sum / n as f64) as f32 }
+}
+
+/// Epoch-shuffled window indices and the reversal coins, from one seeded generator.
+struct Sampler {
+    rng: ChaCha8Rng,
+    order: Vec<usize>,
+    next: usize,
+}
+
+impl Sampler {
+    fn new(seed: u64, n: usize) -> Self {
+        // A separate stream from the weight init's (which uses `seed` directly).
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(1);
+        Self { rng, order: (0..n).collect(), next: n }
+    }
+
+    fn batch(&mut self, size: usize) -> Vec<usize> {
+        let mut out = Vec::with_capacity(size);
+        while out.len() < size {
+            if self.next >= self.order.len() {
+                self.order.shuffle(&mut self.rng);
+                self.next = 0;
+            }
+            let take = (size - out.len()).min(self.order.len() - self.next);
+            out.extend_from_slice(&self.order[self.next..self.next + take]);
+            self.next += take;
+        }
+        out
+    }
+
+    fn coin(&mut self, p: f64) -> bool {
+        p > 0.0 && self.rng.random_bool(p.min(1.0))
+    }
+}
+
+/// A training batch on the host: flat `[B][50][27]` inputs and `[B][10][27]` targets.
+struct HostBatch {
+    inputs: Vec<f32>,
+    targets: Vec<f32>,
+    end_effector: Vec<f32>,
+    labels: Vec<u32>,
+}
+
+fn host_batch(windows: &Windows, indices: &[usize], reversed: &[bool], ee: EndEffectorFrame) -> HostBatch {
+    let n = indices.len();
+    let mut b = HostBatch {
+        inputs: Vec::with_capacity(n * FRAMES_IN * FEATURES),
+        targets: Vec::with_capacity(n * FRAMES_OUT * FEATURES),
+        end_effector: Vec::with_capacity(n * 3),
+        labels: Vec::with_capacity(n),
+    };
+    let effectors = match ee {
+        EndEffectorFrame::LastTarget => windows.end_effectors(),
+        EndEffectorFrame::LastInput => windows.input_end_effectors(),
+    };
+    for (&i, &reverse) in indices.iter().zip(reversed) {
+        let frames = windows.frames(i); // 60 frames
+        let mut push = |k: usize, frame: &[f32; FEATURES]| {
+            let dst = if k < FRAMES_IN { &mut b.inputs } else { &mut b.targets };
+            dst.extend_from_slice(frame);
+        };
+        if reverse {
+            frames.iter().rev().enumerate().for_each(|(k, f)| push(k, f));
+        } else {
+            frames.iter().enumerate().for_each(|(k, f)| push(k, f));
+        }
+        b.end_effector.extend_from_slice(&effectors[i]);
+        b.labels.push(u32::from(windows.intentions()[i]));
+    }
+    b
+}
+
+/// Cross-entropy weight of each class.
+fn class_weights(windows: &Windows, weighting: ClassWeighting) -> [f32; INTENTIONS] {
+    match weighting {
+        ClassWeighting::None => [1.0; INTENTIONS],
+        ClassWeighting::Balanced => {
+            let counts = windows.class_counts();
+            let n = windows.len() as f32;
+            counts.map(|c| if c == 0 { 0.0 } else { n / (INTENTIONS as f32 * c as f32) })
+        }
+    }
+}
+
+fn targets(
+    b: &HostBatch,
+    weights: &[f32; INTENTIONS],
+    norm: Normalisers,
+    dev: &Device,
+) -> candle_core::Result<Targets> {
+    let n = b.labels.len();
+    let collaborative: Vec<f32> = b.labels.iter().map(|&l| if l == 0 { 1.0 } else { 0.0 }).collect();
+    let ce: Vec<f32> = b.labels.iter().map(|&l| weights.get(l as usize).copied().unwrap_or(0.0)).collect();
+    Ok(Targets {
+        frames: Tensor::from_slice(&b.targets, (n, FRAMES_OUT, FEATURES), dev)?,
+        end_effector: Tensor::from_slice(&b.end_effector, (n, 3), dev)?,
+        collaborative: Tensor::from_vec(collaborative, n, dev)?,
+        labels: Tensor::from_slice(&b.labels, n, dev)?,
+        ce_weights: Tensor::from_vec(ce, n, dev)?,
+        norm,
+    })
+}
+
+/// One shard's contribution: each term's value and each parameter's flat gradient.
+type ShardResult = (Vec<(&'static str, f32)>, Vec<Option<Vec<f32>>>);
+
+/// Forward and backward pass of one shard of a batch.
+fn shard_step(net: &Net, cfg: &TrainConfig, windows: &Windows, shard: Shard<'_>) -> candle_core::Result<ShardResult> {
+    let dev = Device::Cpu;
+    let host = host_batch(windows, shard.indices, shard.reversed, cfg.end_effector);
+    let inputs = Tensor::from_slice(&host.inputs, (shard.indices.len(), FRAMES_IN, FEATURES), &dev)?;
+    let terms = net.terms(&cfg.losses, &inputs, &targets(&host, shard.weights, shard.norm, &dev)?)?;
+    let values = terms.iter().map(|(n, t)| Ok((*n, t.to_scalar::<f32>()?))).collect::<candle_core::Result<Vec<_>>>()?;
+    let mut summed = terms.into_iter().map(|(_, t)| t);
+    let Some(first) = summed.next() else { return Ok((values, Vec::new())) };
+    let grads = summed.try_fold(first, |acc, t| acc + t)?.backward()?;
+    let flat = net
+        .vars()
+        .iter()
+        .map(|v| grads.get(v.as_tensor()).map(|g| g.flatten_all()?.to_vec1::<f32>()).transpose())
+        .collect::<candle_core::Result<Vec<_>>>()?;
+    Ok((values, flat))
+}
+
+/// What one shard computes on.
+#[derive(Clone, Copy)]
+struct Shard<'a> {
+    indices: &'a [usize],
+    reversed: &'a [bool],
+    weights: &'a [f32; INTENTIONS],
+    norm: Normalisers,
+}
+
+/// Runs the shards (in parallel if more than one) and adds their results in shard order.
+fn batch_step(
+    net: &Net,
+    cfg: &TrainConfig,
+    windows: &Windows,
+    shards: &[Shard<'_>],
+) -> Result<ShardResult, TrainError> {
+    let results: Vec<candle_core::Result<ShardResult>> = match shards {
+        [one] => vec![shard_step(net, cfg, windows, *one)],
+        _ => std::thread::scope(|scope| {
+            let handles: Vec<_> =
+                shards.iter().map(|&shard| scope.spawn(move || shard_step(net, cfg, windows, shard))).collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(candle_core::Error::Msg("a training thread panicked".into()))))
+                .collect()
+        }),
+    };
+    let mut total: Option<ShardResult> = None;
+    for result in results {
+        let (values, grads) = result?;
+        match &mut total {
+            None => total = Some((values, grads)),
+            Some((sum_values, sum_grads)) => {
+                for ((_, s), (_, v)) in sum_values.iter_mut().zip(&values) {
+                    *s += v;
+                }
+                for (s, g) in sum_grads.iter_mut().zip(grads) {
+                    match (s.as_mut(), g) {
+                        (Some(s), Some(g)) => s.iter_mut().zip(&g).for_each(|(s, g)| *s += g),
+                        (None, g) => *s = g,
+                        (Some(_), None) => {}
+                    }
+                }
+            }
+        }
+    }
+    total.ok_or(TrainError::NoLoss)
+}
+
+/// Progress display: an indicatif bar, or nothing with `quiet`.
+fn progress(iters: usize, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(iters as u64);
+    let style = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} loss {msg}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style.progress_chars("=> "));
+    bar
+}
+
+/// Trains `net` in place on `windows` (50 + 10, see [`WindowSpec::TRAIN`]).
+///
+/// # Errors
+/// No windows, a non-finite loss (naming the iteration), or a tensor error.
+pub fn train(net: &Net, windows: &Windows, cfg: &TrainConfig, quiet: bool) -> Result<History, TrainError> {
+    if windows.is_empty() || windows.spec().span() != WindowSpec::TRAIN.span() {
+        return Err(TrainError::NoWindows);
+    }
+    let vars = net.vars();
+    let mut adam = Adam::new(&vars, cfg.weight_decay)?;
+    let mut sampler = Sampler::new(cfg.seed, windows.len());
+    let weights = class_weights(windows, cfg.class_weighting);
+    let mut history = History::default();
+    let bar = progress(cfg.iters, quiet);
+    let start = Instant::now();
+    for iteration in 0..cfg.iters {
+        let indices = sampler.batch(cfg.batch);
+        let reversed: Vec<bool> = indices.iter().map(|_| sampler.coin(cfg.reverse_p)).collect();
+        let labels = indices.iter().map(|&i| usize::from(windows.intentions()[i]));
+        let norm = Normalisers {
+            samples: indices.len(),
+            collaborative: labels.clone().filter(|&l| l == 0).count(),
+            ce_weight: labels.map(|l| f64::from(weights.get(l).copied().unwrap_or(0.0))).sum(),
+        };
+        let per_shard = indices.len().div_ceil(cfg.threads.max(1));
+        let shards: Vec<Shard<'_>> = indices
+            .chunks(per_shard)
+            .zip(reversed.chunks(per_shard))
+            .map(|(indices, reversed)| Shard { indices, reversed, weights: &weights, norm })
+            .collect();
+        let (terms, flat) = batch_step(net, cfg, windows, &shards)?;
+        if terms.is_empty() {
+            return Err(TrainError::NoLoss);
+        }
+        let total: f32 = terms.iter().map(|(_, v)| v).sum();
+        if !total.is_finite() {
+            let terms = terms.iter().map(|(n, v)| format!("{n} = {v}")).collect::<Vec<_>>();
+            return Err(TrainError::NonFinite { iteration, terms: terms.join(", ") });
+        }
+        let lr = cosine_lr(cfg, iteration);
+        adam.step(&vars, &flat, lr)?;
+        if history.terms.is_empty() {
+            history.terms = terms.iter().map(|(n, _)| *n).collect();
+        }
+        history.total.push(total);
+        history.values.push(terms.iter().map(|(_, v)| *v).collect());
+        history.lr.push(lr);
+        if iteration % 10 == 0 || iteration + 1 == cfg.iters {
+            bar.set_message(format!("{:.4}", history.tail_mean(10)));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    history.seconds = start.elapsed().as_secs_f64();
+    Ok(history)
+}
+
+/// A freshly initialised predictor ([`crate::init`]) or `init` (fine-tuning; a fresh embedding
+/// is added when fine-tuning a siMLPe model into a conditioned one).
+///
+/// # Errors
+/// candle's.
+pub fn predictor_model(
+    seed: u64,
+    conditioned: bool,
+    init: Option<&PredictorWeights<f32>>,
+) -> candle_core::Result<Predictor> {
+    let fresh;
+    let weights = match init {
+        Some(w) => w,
+        None => {
+            fresh = crate::init::predictor(seed, conditioned);
+            &fresh
+        }
+    };
+    let mut p = Predictor::from_weights(weights, &Device::Cpu)?;
+    if !conditioned {
+        p.embedding = None;
+    } else if p.embedding.is_none() {
+        // Fine-tuning a siMLPe model into IntentMotion: a fresh embedding.
+        let w = crate::init::predictor(seed, true);
+        p.embedding = Some(Var::from_slice(w.embedding.as_flattened(), (INTENTIONS, FEATURES), &Device::Cpu)?);
+    }
+    Ok(p)
+}
+
+/// A freshly initialised classifier (or `init`).
+///
+/// # Errors
+/// candle's.
+pub fn classifier_model(seed: u64, init: Option<&ClassifierWeights<f32>>) -> candle_core::Result<Classifier> {
+    match init {
+        Some(w) => Classifier::from_weights(w, &Device::Cpu),
+        None => Classifier::from_weights(&crate::init::classifier(seed), &Device::Cpu),
+    }
+}
+
+/// A trained model's weights and its loss history.
+#[derive(Clone, Debug)]
+pub struct Trained<W> {
+    /// The weights, as core's struct.
+    pub weights: Box<W>,
+    /// The loss history.
+    pub history: History,
+    /// Training windows used.
+    pub windows: usize,
+}
+
+/// Trains a predictor on every trial of `trials` (windows `50 + 10`, `stride`), from the seeded
+/// initialisation or from `init` (fine-tuning).
+///
+/// # Errors
+/// See [`train`].
+pub fn train_predictor(
+    trials: &[crate::data::Trial],
+    stride: usize,
+    conditioned: bool,
+    init: Option<&PredictorWeights<f32>>,
+    cfg: &TrainConfig,
+    quiet: bool,
+) -> Result<Trained<PredictorWeights<f32>>, TrainError> {
+    let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
+    // The clone shares the parameters (`Var`s are shared handles) and so sees the updates.
+    let model = predictor_model(cfg.seed, conditioned, init)?;
+    let history = train(&Net::Predictor(model.clone()), &windows, cfg, quiet)?;
+    Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
+}
+
+/// Trains a classifier on every trial of `trials` (see [`train_predictor`]).
+///
+/// # Errors
+/// See [`train`].
+pub fn train_classifier(
+    trials: &[crate::data::Trial],
+    stride: usize,
+    init: Option<&ClassifierWeights<f32>>,
+    cfg: &TrainConfig,
+    quiet: bool,
+) -> Result<Trained<ClassifierWeights<f32>>, TrainError> {
+    let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
+    let model = classifier_model(cfg.seed, init)?;
+    let history = train(&Net::Classifier(model.clone()), &windows, cfg, quiet)?;
+    Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
+}

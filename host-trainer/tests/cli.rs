@@ -1,0 +1,279 @@
+//! The `intentmotion` binary end to end: train on tiny synthetic data → eval → JSON report;
+//! export; bad inputs give a non-zero exit and a clear message; import-pth + predict/classify
+//! reproduce a golden case (feature `shared-data`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_intentmotion");
+
+/// A fresh temporary folder, removed on drop.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("intentmotion-cli-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap_or_else(|e| panic!("cannot run {BIN}: {e}"))
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = run(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "intentmotion {args:?} failed:\n{stderr}");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs a command that must fail; returns its stderr.
+fn fails(args: &[&str]) -> String {
+    let out = run(args);
+    assert!(!out.status.success(), "intentmotion {args:?} succeeded");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn number(v: &Value, pointer: &str) -> f64 {
+    v.pointer(pointer).and_then(Value::as_f64).unwrap_or_else(|| panic!("report has no number at {pointer}"))
+}
+
+#[test]
+fn train_eval_export_on_tiny_synthetic_data() {
+    let dir = TempDir::new("train");
+    let (predictor, classifier, report) = (dir.path("p.imw"), dir.path("c.imw"), dir.path("report.json"));
+    let common = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--iters", "2", "--batch", "4"];
+    ok(&[&["train"], &common[..], &["--quiet", "--stride", "20", "-o", s(&predictor)]].concat());
+    ok(&[&["train"], &common[..], &["--classifier", "--quiet", "--stride", "20", "-o", s(&classifier)]].concat());
+    let table = ok(&[
+        "eval",
+        "--synthetic",
+        "--synthetic-trials",
+        "20",
+        "--test-fold",
+        "9",
+        "--stride",
+        "10",
+        "--weights",
+        s(&predictor),
+        "--classifier",
+        s(&classifier),
+        "--json",
+        s(&report),
+    ]);
+    assert!(table.contains("| constant-velocity |"), "{table}");
+    let json: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    for pointer in [
+        "/mean/body_l2",
+        "/mean/right_hand_l2",
+        "/mean/pct_under_0_30",
+        "/mean/f1_macro",
+        "/mean/accuracy",
+        "/mean/classifier_intention/body_l2",
+        "/baselines/zero_velocity/body_l2",
+        "/baselines/constant_velocity/right_hand_l2",
+        "/baselines/constant_velocity/pct_under_0_30",
+        "/folds/0/true_intention/per_horizon/24",
+        "/models/predictor/parameters",
+    ] {
+        let v = number(&json, pointer);
+        assert!(v.is_finite() && v >= 0.0, "{pointer} = {v}");
+    }
+    assert_eq!(number(&json, "/data/test_fold"), 9.0);
+    // export round-trips the file byte for byte.
+    let exported = dir.path("exported.imw");
+    ok(&["export", "--weights", s(&predictor), "-o", s(&exported)]);
+    assert_eq!(std::fs::read(&predictor).unwrap(), std::fs::read(&exported).unwrap());
+}
+
+/// A 50 × 27 window CSV with `edit` applied to line `line` (1-based, header is line 1).
+fn window_csv(dir: &TempDir, name: &str, edit: Option<(usize, &str)>) -> PathBuf {
+    let mut lines = vec![(0..27).map(|i| format!("c{i}")).collect::<Vec<_>>().join(",")];
+    for t in 0..50 {
+        lines.push((0..27).map(|i| format!("{}", 0.01 * (t + i) as f32)).collect::<Vec<_>>().join(","));
+    }
+    if let Some((line, text)) = edit {
+        lines[line - 1] = text.to_string();
+    }
+    let path = dir.path(name);
+    std::fs::write(&path, lines.join("\n")).unwrap();
+    path
+}
+
+#[test]
+fn bad_inputs_fail_with_clear_messages() {
+    let dir = TempDir::new("bad");
+    let (predictor, classifier) = (dir.path("p.imw"), dir.path("c.imw"));
+    ok(&["init", "--kind", "predictor", "-o", s(&predictor)]);
+    ok(&["init", "--kind", "classifier", "-o", s(&classifier)]);
+    let good = window_csv(&dir, "good.csv", None);
+    let predicted = ok(&["predict", "--weights", s(&predictor), "--window", s(&good), "--intention", "0"]);
+    assert_eq!(predicted.lines().count(), 10);
+
+    let short_row = vec!["1"; 26].join(",");
+    // (file, (line, replacement text), expected message)
+    let cases = [
+        ("columns.csv", (7, short_row), "line 7: expected 27 values, found 26"),
+        ("text.csv", (9, format!("abc,{}", vec!["1"; 26].join(","))), "line 9: column 1: \"abc\" is not a number"),
+        ("nan.csv", (12, format!("1,NaN,{}", vec!["1"; 25].join(","))), "line 12: column 2: value is not finite"),
+        ("rows.csv", (51, String::new()), "expected 50 rows, found 49"),
+    ];
+    for (name, edit, message) in cases {
+        let path = window_csv(&dir, name, Some((edit.0, edit.1.as_str())));
+        let err = fails(&["predict", "--weights", s(&predictor), "--window", s(&path), "--intention", "1"]);
+        assert!(err.contains(message) && err.contains(name), "{name}: {err}");
+    }
+    let err = fails(&["predict", "--weights", s(&classifier), "--window", s(&good), "--intention", "0"]);
+    assert!(err.contains("expected a predictor weight file"), "{err}");
+    let err = fails(&["classify", "--weights", s(&predictor), "--window", s(&good)]);
+    assert!(err.contains("expected a classifier weight file"), "{err}");
+    let err = fails(&["eval", "--data", s(&dir.path("missing")), "--weights", s(&predictor)]);
+    assert!(err.contains("missing"), "{err}");
+    // A trial CSV with a short row: the error names the file and the line.
+    let trials = dir.path("trials");
+    std::fs::create_dir_all(&trials).unwrap();
+    let header = intentmotion_trainer::data::csv::header().join(",");
+    let row = |t: usize| format!("{t},{},0,0,1,0", vec!["0.5"; 27].join(","));
+    std::fs::write(trials.join("a.csv"), format!("{header}\n{}\n{}\n1,2,3\n", row(0), row(1))).unwrap();
+    let err = fails(&["train", "--data", s(&trials), "--iters", "1", "-o", s(&dir.path("x.imw"))]);
+    assert!(err.contains("a.csv:4: 3 comma-separated fields, expected 32"), "{err}");
+}
+
+fn shared() -> PathBuf {
+    std::env::var_os("INTENTMOTION_SHARED")
+        .map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared")), PathBuf::from)
+}
+
+fn numbers(v: &Value) -> Vec<f64> {
+    match v {
+        Value::Array(items) => items.iter().flat_map(numbers).collect(),
+        Value::Number(n) => vec![n.as_f64().unwrap()],
+        other => panic!("expected numbers, found {other}"),
+    }
+}
+
+/// Writes a golden case's input as a window CSV.
+fn golden_window(dir: &TempDir, case: &Value) -> PathBuf {
+    let rows: Vec<String> = numbers(&case["input"])
+        .chunks(27)
+        .map(|r| r.iter().map(|v| format!("{:?}", *v as f32)).collect::<Vec<_>>().join(","))
+        .collect();
+    let path = dir.path("golden_window.csv");
+    std::fs::write(&path, rows.join("\n")).unwrap();
+    path
+}
+
+#[test]
+#[cfg_attr(not(feature = "shared-data"), ignore = "needs ../shared; run with --features shared-data")]
+fn import_pth_then_predict_and_classify_reproduce_golden_case() {
+    let dir = TempDir::new("golden");
+    let (predictor, classifier) = (dir.path("p.imw"), dir.path("c.imw"));
+    let checkpoints = shared().join("checkpoints");
+    ok(&["import-pth", s(&checkpoints.join("best_model.pth")), "-o", s(&predictor)]);
+    ok(&["import-pth", s(&checkpoints.join("classifier_best.pth")), "-o", s(&classifier)]);
+    let read = |name: &str| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(shared().join("golden").join(name)).unwrap()).unwrap()
+    };
+    let golden = read("predictor_best_model.json");
+    let case = &golden["cases"][0];
+    let window = golden_window(&dir, case);
+    let run0 = &case["runs"][0];
+    let intention = run0["intention"].as_u64().unwrap().to_string();
+    let stdout = ok(&["predict", "--weights", s(&predictor), "--window", s(&window), "--intention", &intention]);
+    let ours: Vec<f64> = stdout.split([',', '\n']).filter(|t| !t.is_empty()).map(|t| t.parse().unwrap()).collect();
+    let want = numbers(&run0["forward"]);
+    assert_eq!(ours.len(), want.len());
+    let worst = ours.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("predict vs golden: max error {worst:e} m");
+    assert!(worst < 2e-5);
+
+    let golden = read("classifier_classifier_best.json");
+    let case = &golden["cases"][0];
+    let window = golden_window(&dir, case);
+    let stdout = ok(&["classify", "--weights", s(&classifier), "--window", s(&window)]);
+    let logits: Vec<f64> = stdout.lines().next().unwrap().split(',').skip(1).map(|t| t.parse().unwrap()).collect();
+    let want = numbers(&case["forward"]["logits"]);
+    let worst = logits.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("classify vs golden: max logit error {worst:e}");
+    assert!(worst < 5e-5);
+    assert!(stdout.contains(&format!("class,{}", case["forward"]["predicted_class"])), "{stdout}");
+}
+
+/// The authors' layout end to end: subjects are the folds, lines of another length are skipped.
+#[test]
+fn train_and_eval_on_the_iri_layout() {
+    let dir = TempDir::new("iri");
+    let root = dir.path("iri");
+    for subject in ["S1", "S2"] {
+        let scenario = root.join(subject).join("straight");
+        std::fs::create_dir_all(&scenario).unwrap();
+        let mut lines: Vec<String> = (0..80)
+            .map(|t| {
+                let mut v: Vec<String> = (0..137).map(|c| format!("{}", 0.001 * (t * 3 + c % 7) as f32)).collect();
+                v[136] = if t < 60 { "1".into() } else { "2".into() };
+                v.join(",")
+            })
+            .collect();
+        lines.insert(5, "1,2,3".into()); // a short line: skipped
+        std::fs::write(scenario.join("take_01.txt"), lines.join("\n")).unwrap();
+    }
+    let out = run(&[
+        "train",
+        "--data",
+        s(&root),
+        "--format",
+        "iri",
+        "--test-fold",
+        "1",
+        "--iters",
+        "1",
+        "--batch",
+        "2",
+        "--stride",
+        "10",
+        "--quiet",
+        "-o",
+        s(&dir.path("p.imw")),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("2 trials of 2 subjects") && stderr.contains("2 lines of another length skipped"),
+        "{stderr}"
+    );
+    let report = dir.path("r.json");
+    ok(&[
+        "eval",
+        "--data",
+        s(&root),
+        "--format",
+        "iri",
+        "--test-fold",
+        "1",
+        "--weights",
+        s(&dir.path("p.imw")),
+        "--json",
+        s(&report),
+    ]);
+    let json: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(number(&json, "/data/windows"), 6.0);
+}

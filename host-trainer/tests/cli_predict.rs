@@ -1,0 +1,198 @@
+//! The `intentmotion` binary end to end: `init`, `import-pth`, `predict`, `classify`, and its
+//! errors on bad input (clear message naming the line, non-zero exit).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn intentmotion(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_intentmotion")).args(args).output().unwrap_or_else(|e| panic!("spawn: {e}"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("intentmotion-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    dir
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().unwrap_or_else(|| panic!("non-UTF-8 path"))
+}
+
+fn window_csv(rows: &[Vec<f64>]) -> String {
+    let header: Vec<String> = (0..27).map(|i| format!("v{i}")).collect();
+    let mut text = header.join(",") + "\n";
+    for row in rows {
+        text += &row.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",");
+        text += "\n";
+    }
+    text
+}
+
+fn walking_window() -> Vec<Vec<f64>> {
+    (0..50).map(|t| (0..27).map(|f| 0.2 * (f % 3) as f64 + 0.01 * t as f64 + 0.001 * f as f64).collect()).collect()
+}
+
+fn stdout_rows(out: &Output) -> Vec<Vec<String>> {
+    String::from_utf8_lossy(&out.stdout).lines().map(|l| l.split(',').map(str::to_string).collect()).collect()
+}
+
+fn assert_fails_with(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, got success; stderr: {stderr}");
+    assert!(stderr.contains(needle), "stderr {stderr:?} does not mention {needle:?}");
+}
+
+#[test]
+fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
+    let dir = temp_dir("fresh");
+    let (p, c, w) = (dir.join("p.imw"), dir.join("c.imw"), dir.join("w.csv"));
+    assert!(intentmotion(&["init", "--kind", "predictor", "-o", path(&p)]).status.success());
+    assert!(intentmotion(&["init", "--kind", "classifier", "-o", path(&c)]).status.success());
+    let rows = walking_window();
+    std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
+
+    // A fresh predictor repeats the last frame (siMLPe initialisation).
+    let out =
+        intentmotion(&["predict", "--weights", path(&p), "--window", path(&w), "--intention", "1", "--frames", "25"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let predicted = stdout_rows(&out);
+    assert_eq!(predicted.len(), 25);
+    for row in &predicted {
+        assert_eq!(row.len(), 27);
+        for (v, want) in row.iter().zip(&rows[49]) {
+            let v: f64 = v.parse().unwrap_or(f64::NAN);
+            assert!((v - want).abs() < 1e-4, "{v} vs last frame {want}");
+        }
+    }
+    let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w), "--rollout", path(&p)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<String> = String::from_utf8_lossy(&out.stdout).lines().map(str::to_string).collect();
+    assert!(lines[0].starts_with("logits,") && lines[0].split(',').count() == 3, "{lines:?}");
+    assert!(lines[1] == "class,0" || lines[1] == "class,1", "{lines:?}");
+    assert!(lines[2].starts_with("step_classes,") && lines[3].starts_with("mode_of_3,"), "{lines:?}");
+
+    // Bad windows: each names the problem and the line (the header is line 1).
+    let mut short = rows.clone();
+    short[2].pop();
+    let cases: [(&str, String, &str); 5] = [
+        ("columns", window_csv(&short), "line 4: expected 27 values, found 26"),
+        ("rows", window_csv(&rows[..49]), "expected 50 rows, found 49"),
+        ("text", window_csv(&rows).replacen("0.0", "zero", 1), "is not a number"),
+        ("nan", window_csv(&rows).replacen("0.0", "NaN", 1), "not finite"),
+        ("far", window_csv(&rows).replacen("0.0", "25.0", 1), "beyond the plausible"),
+    ];
+    for (name, text, needle) in cases {
+        let bad = dir.join(format!("{name}.csv"));
+        std::fs::write(&bad, text).unwrap_or_else(|e| panic!("{e}"));
+        assert_fails_with(
+            &intentmotion(&["predict", "--weights", path(&p), "--window", path(&bad), "--intention", "0"]),
+            needle,
+        );
+    }
+    // Wrong model kind, wrong intention, missing and corrupt files.
+    assert_fails_with(
+        &intentmotion(&["predict", "--weights", path(&c), "--window", path(&w), "--intention", "0"]),
+        "expected a predictor",
+    );
+    assert_fails_with(
+        &intentmotion(&["classify", "--weights", path(&p), "--window", path(&w)]),
+        "expected a classifier",
+    );
+    assert_fails_with(
+        &intentmotion(&["predict", "--weights", path(&p), "--window", path(&w), "--intention", "2"]),
+        "intention must be 0",
+    );
+    assert_fails_with(
+        &intentmotion(&["predict", "--weights", path(&dir.join("none.imw")), "--window", path(&w), "--intention", "0"]),
+        "none.imw",
+    );
+    let mut corrupt = std::fs::read(&p).unwrap_or_else(|e| panic!("{e}"));
+    corrupt[1000] ^= 1;
+    let bad = dir.join("corrupt.imw");
+    std::fs::write(&bad, corrupt).unwrap_or_else(|e| panic!("{e}"));
+    assert_fails_with(
+        &intentmotion(&["predict", "--weights", path(&bad), "--window", path(&w), "--intention", "0"]),
+        "checksum mismatch",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn shared() -> PathBuf {
+    std::env::var_os("INTENTMOTION_SHARED")
+        .map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared")), PathBuf::from)
+}
+
+/// `import-pth` + `predict` / `classify` on golden case 0 reproduce the authors' models.
+#[test]
+#[cfg_attr(not(feature = "shared-data"), ignore = "needs ../shared; run with --features shared-data")]
+fn golden_case_from_the_command_line() {
+    let dir = temp_dir("golden");
+    let (p, c, w) = (dir.join("p.imw"), dir.join("c.imw"), dir.join("w.csv"));
+    let checkpoints = shared().join("checkpoints");
+    for (pth, out) in [("best_model.pth", &p), ("classifier_best.pth", &c)] {
+        let run = intentmotion(&["import-pth", path(&checkpoints.join(pth)), "-o", path(out)]);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    }
+    let read = |name: &str| -> serde_json::Value {
+        let text = std::fs::read_to_string(shared().join("golden").join(name)).unwrap_or_else(|e| panic!("{e}"));
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let numbers = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .into_iter()
+            .flatten()
+            .flat_map(|r| r.as_array().cloned().unwrap_or_else(|| vec![r.clone()]))
+            .filter_map(|x| x.as_f64())
+            .collect()
+    };
+    let golden = read("predictor_best_model.json");
+    let case = &golden["cases"][0];
+    let rows: Vec<Vec<f64>> = case["input"].as_array().into_iter().flatten().map(numbers_row).collect();
+    std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
+    for run in case["runs"].as_array().into_iter().flatten() {
+        let intention = run["intention"].to_string();
+        for (frames, key) in [("10", "forward"), ("25", "rollout25")] {
+            let out = intentmotion(&[
+                "predict",
+                "--weights",
+                path(&p),
+                "--window",
+                path(&w),
+                "--intention",
+                &intention,
+                "--frames",
+                frames,
+            ]);
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let ours: Vec<f64> = stdout_rows(&out).iter().flatten().filter_map(|v| v.parse().ok()).collect();
+            let want = numbers(&run[key]);
+            assert_eq!(ours.len(), want.len());
+            let worst = ours.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            println!("cli predict intention {intention} {key}: max error {worst:.2e} m");
+            assert!(worst <= 2e-5, "{key}: {worst}");
+        }
+    }
+    let golden = read("classifier_classifier_best.json");
+    let case = &golden["cases"][0];
+    let rows: Vec<Vec<f64>> = case["input"].as_array().into_iter().flatten().map(numbers_row).collect();
+    std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
+    let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w), "--rollout", path(&p)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let lines: Vec<&str> = text.lines().collect();
+    let logits: Vec<f64> = lines[0].split(',').skip(1).filter_map(|v| v.parse().ok()).collect();
+    let want = numbers(&case["forward"]["logits"]);
+    let worst = logits.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    println!("cli classify logits: max error {worst:.2e}");
+    assert!(worst <= 5e-5 && logits.len() == 2, "{logits:?} vs {want:?}");
+    assert_eq!(lines[1], format!("class,{}", case["forward"]["predicted_class"]));
+    let steps: Vec<String> =
+        case["pipeline"]["step_classes"].as_array().into_iter().flatten().map(|v| v.to_string()).collect();
+    assert_eq!(lines[2], format!("step_classes,{}", steps.join(",")));
+    assert_eq!(lines[3], format!("mode_of_3,{}", case["pipeline"]["mode_of_3"]));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn numbers_row(row: &serde_json::Value) -> Vec<f64> {
+    row.as_array().into_iter().flatten().filter_map(serde_json::Value::as_f64).collect()
+}

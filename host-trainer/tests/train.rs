@@ -1,0 +1,232 @@
+//! The trainer: the candle model against core's forward pass, the fused block's gradients, Adam
+//! against a hand-computed PyTorch step, and a short training run that must reduce the loss.
+
+use candle_core::{Device, Tensor, Var};
+use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Intention, PredictorWeights, Scratch, Window};
+use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows};
+use intentmotion_trainer::loss::LossConfig;
+use intentmotion_trainer::model::{Classifier, Predictor, block};
+use intentmotion_trainer::train::{Adam, TrainConfig, cosine_lr, train_predictor};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Random weights of a realistic size (not the near-zero init, which would make parity trivial).
+fn randomise(values: &mut [f32], rng: &mut ChaCha8Rng, centre: f32, spread: f32) {
+    for v in values {
+        *v = centre + rng.random_range(-spread..spread);
+    }
+}
+
+fn random_backbone(b: &mut intentmotion_core::Backbone<f32>, rng: &mut ChaCha8Rng) {
+    randomise(b.fc_in.matrix.weight.as_flattened_mut(), rng, 0.0, 0.3);
+    randomise(&mut b.fc_in.bias, rng, 0.0, 0.1);
+    for block in &mut b.blocks {
+        randomise(block.temporal.weight.as_flattened_mut(), rng, 0.0, 0.15);
+        randomise(&mut block.alpha, rng, 0.0, 0.02);
+        randomise(&mut block.beta, rng, 0.0, 0.02);
+    }
+    randomise(b.fc_out.matrix.weight.as_flattened_mut(), rng, 0.0, 0.3);
+    randomise(&mut b.fc_out.bias, rng, 0.0, 0.01);
+}
+
+fn test_windows(n: usize) -> Vec<Window> {
+    let data = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() });
+    let w = windows(&data.trials, WindowSpec { stride: 17, ..WindowSpec::TRAIN });
+    (0..n.min(w.len()))
+        .map(|i| Window::from_flat(w.input(i).as_flattened()).unwrap_or_else(|e| panic!("window {i}: {e}")))
+        .collect()
+}
+
+fn batch_tensor(windows: &[Window]) -> Tensor {
+    let flat: Vec<f32> = windows.iter().flat_map(|w| w.frames().as_flattened().to_vec()).collect();
+    Tensor::from_vec(flat, (windows.len(), FRAMES_IN, FEATURES), &Device::Cpu).unwrap()
+}
+
+fn max_abs(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+#[test]
+fn predictor_forward_matches_core() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut weights = Box::new(PredictorWeights::<f32>::zeroed(true));
+    random_backbone(&mut weights.backbone, &mut rng);
+    randomise(weights.embedding.as_flattened_mut(), &mut rng, 0.0, 1.0);
+    let model = Predictor::from_weights(&weights, &Device::Cpu).unwrap();
+    let inputs = test_windows(6);
+    let labels: Vec<u32> = (0..inputs.len() as u32).map(|i| i % 2).collect();
+    let ours = model
+        .forward(&batch_tensor(&inputs), &Tensor::from_slice(&labels, labels.len(), &Device::Cpu).unwrap())
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    let mut scratch = Box::new(Scratch::new());
+    let core: Vec<f32> = inputs
+        .iter()
+        .zip(&labels)
+        .flat_map(|(w, &l)| {
+            let intention = Intention::from_label(l as usize).unwrap();
+            weights.forward(w, intention, &mut scratch).as_flattened().to_vec()
+        })
+        .collect();
+    let worst = max_abs(&ours, &core);
+    println!("predictor: max |candle − core| = {worst:e} m");
+    assert!(worst < 1e-5, "max difference {worst} m");
+    // The conversion back is exact.
+    assert_eq!(*model.to_weights().unwrap(), *weights);
+}
+
+#[test]
+fn classifier_forward_matches_core() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut weights = Box::new(ClassifierWeights::<f32>::zeroed());
+    random_backbone(&mut weights.backbone, &mut rng);
+    let head = &mut weights.head;
+    randomise(head.hidden1.matrix.weight.as_flattened_mut(), &mut rng, 0.0, 0.3);
+    randomise(&mut head.hidden1.bias, &mut rng, 0.0, 0.1);
+    randomise(head.hidden2.matrix.weight.as_flattened_mut(), &mut rng, 0.0, 0.2);
+    randomise(&mut head.hidden2.bias, &mut rng, 0.0, 0.1);
+    randomise(head.logits.matrix.weight.as_flattened_mut(), &mut rng, 0.0, 0.2);
+    randomise(&mut head.logits.bias, &mut rng, 0.0, 0.1);
+    let model = Classifier::from_weights(&weights, &Device::Cpu).unwrap();
+    let inputs = test_windows(6);
+    let (logits, motion) = model.forward(&batch_tensor(&inputs)).unwrap();
+    let logits = logits.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let motion = motion.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let mut scratch = Box::new(Scratch::new());
+    let (mut core_logits, mut core_motion) = (Vec::new(), Vec::new());
+    for w in &inputs {
+        let (class, frames) = weights.classify_with_motion(w, &mut scratch);
+        core_logits.extend(class.logits);
+        core_motion.extend(frames.as_flattened());
+    }
+    let (worst_logit, worst_motion) = (max_abs(&logits, &core_logits), max_abs(&motion, &core_motion));
+    println!("classifier: max |candle − core| logits {worst_logit:e}, motion {worst_motion:e} m");
+    assert!(worst_logit < 1e-5 && worst_motion < 1e-5);
+    assert_eq!(*model.to_weights().unwrap(), *weights);
+}
+
+/// The fused block's gradients against the same block composed of candle ops.
+#[test]
+fn fused_block_gradients_match_composed_ops() {
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut random = |n: usize, centre: f32, spread: f32| {
+        let mut v = vec![0.0f32; n];
+        randomise(&mut v, &mut rng, centre, spread);
+        v
+    };
+    let b = 3;
+    let z = Var::from_vec(random(b * FEATURES * FRAMES_IN, 0.0, 1.0), (b, FEATURES, FRAMES_IN), &dev).unwrap();
+    let t = Var::from_vec(random(FRAMES_IN * FRAMES_IN, 0.0, 0.3), (FRAMES_IN, FRAMES_IN), &dev).unwrap();
+    let mut ab = random(FEATURES, 1.0, 0.3);
+    ab.extend(random(FEATURES, 0.0, 0.3));
+    let norm = Var::from_vec(ab, (2, FEATURES), &dev).unwrap();
+    // A loss that weighs every output differently.
+    let weights = Tensor::from_vec(random(b * FEATURES * FRAMES_IN, 0.0, 1.0), (b, FEATURES, FRAMES_IN), &dev).unwrap();
+    let fused = block(z.as_tensor(), t.as_tensor(), norm.as_tensor()).unwrap();
+    let composed = {
+        let u = z.as_tensor().reshape((b * FEATURES, FRAMES_IN)).unwrap().matmul(t.as_tensor()).unwrap();
+        let u = u.reshape((b, FEATURES, FRAMES_IN)).unwrap();
+        let mean = u.mean_keepdim(1).unwrap();
+        let centred = u.broadcast_sub(&mean).unwrap();
+        let var = centred.sqr().unwrap().mean_keepdim(1).unwrap();
+        let x_hat = centred.broadcast_div(&(var + 1e-5).unwrap().sqrt().unwrap()).unwrap();
+        let alpha = norm.as_tensor().narrow(0, 0, 1).unwrap().reshape((FEATURES, 1)).unwrap();
+        let beta = norm.as_tensor().narrow(0, 1, 1).unwrap().reshape((FEATURES, 1)).unwrap();
+        (z.as_tensor() + x_hat.broadcast_mul(&alpha).unwrap().broadcast_add(&beta).unwrap()).unwrap()
+    };
+    let forward =
+        max_abs(&fused.flatten_all().unwrap().to_vec1().unwrap(), &composed.flatten_all().unwrap().to_vec1().unwrap());
+    assert!(forward < 1e-5, "forward differs by {forward}");
+    let grads = |out: &Tensor| {
+        let g = (out * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+        [z.as_tensor(), t.as_tensor(), norm.as_tensor()]
+            .map(|v| g.get(v).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap())
+    };
+    let (ours, reference) = (grads(&fused), grads(&composed));
+    for (name, (a, b)) in ["z", "temporal", "norm"].iter().zip(ours.iter().zip(&reference)) {
+        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let worst = max_abs(a, b);
+        println!("d{name}: max difference {worst:e} (max |grad| {scale:e})");
+        assert!(worst <= 1e-4 * scale.max(1.0), "d{name} differs by {worst}");
+    }
+}
+
+/// Two Adam steps on a 2-element tensor, against PyTorch's formula worked out by hand
+/// (`torch.optim.Adam([p], lr=0.1, weight_decay=0.5)`, gradients [1, −2] then [0.5, 0.5]).
+#[test]
+fn adam_matches_a_hand_computed_pytorch_step() {
+    let p = Var::from_slice(&[1.0f32, -1.0], 2, &Device::Cpu).unwrap();
+    let mut adam = Adam::new(&[&p], 0.5).unwrap();
+    // Step 1: g = [1 + 0.5, −2 − 0.5] = [1.5, −2.5]; m = 0.1 g; v = 0.001 g²;
+    // m̂ = g, v̂ = g² → p −= 0.1 · g / (|g| + 1e-8) ≈ p ∓ 0.1.
+    adam.step(&[&p], &[Some(vec![1.0, -2.0])], 0.1).unwrap();
+    let step1 = p.as_tensor().to_vec1::<f32>().unwrap();
+    let expect1 = [1.0 - 0.1 * 1.5 / (1.5 + 1e-8), -1.0 + 0.1 * 2.5 / (2.5 + 1e-8)];
+    assert!(max_abs(&step1, &expect1.map(|v| v as f32)) < 1e-6, "{step1:?} vs {expect1:?}");
+    // Step 2 from p1 = [0.9, −0.9]: g = [0.5 + 0.45, 0.5 − 0.45] = [0.95, 0.05].
+    adam.step(&[&p], &[Some(vec![0.5, 0.5])], 0.1).unwrap();
+    let step2 = p.as_tensor().to_vec1::<f32>().unwrap();
+    let mut expect2 = [0.0f64; 2];
+    for i in 0..2 {
+        let (p1, g1, g2) = (expect1[i], [1.5, -2.5][i], [0.5, 0.5][i] + 0.5 * expect1[i]);
+        let m = 0.9 * (0.1 * g1) + 0.1 * g2;
+        let v = 0.999 * (0.001 * g1 * g1) + 0.001 * g2 * g2;
+        let (bc1, bc2) = (1.0 - 0.9f64.powi(2), 1.0 - 0.999f64.powi(2));
+        expect2[i] = p1 - 0.1 / bc1 * m / (v.sqrt() / bc2.sqrt() + 1e-8);
+    }
+    assert!(max_abs(&step2, &expect2.map(|v| v as f32)) < 1e-6, "{step2:?} vs {expect2:?}");
+}
+
+#[test]
+fn cosine_schedule_runs_from_max_to_min() {
+    let cfg = TrainConfig { iters: 101, ..TrainConfig::default() };
+    assert!((cosine_lr(&cfg, 0) - 1e-2).abs() < 1e-12);
+    assert!((cosine_lr(&cfg, 50) - (1e-5 + 0.5 * (1e-2 - 1e-5))).abs() < 1e-12);
+    assert!((cosine_lr(&cfg, 100) - 1e-5).abs() < 1e-12);
+}
+
+/// A short run on synthetic data lowers the loss, and the same seed gives the same weights.
+#[test]
+fn a_short_run_reduces_the_loss_and_is_deterministic() {
+    let data = generate(SyntheticConfig { trials: 12, ..SyntheticConfig::default() });
+    let cfg = TrainConfig { iters: 25, batch: 8, lr_max: 1e-3, losses: LossConfig::FULL, ..TrainConfig::default() };
+    let trained = train_predictor(&data.trials, 3, true, None, &cfg, true).unwrap();
+    let history = &trained.history;
+    let (first, last) = (history.head_mean(5), history.tail_mean(5));
+    println!("loss {first} → {last}");
+    assert!(last < 0.8 * first, "loss went from {first} to {last}");
+    assert_eq!(history.terms, ["re", "v", "vr", "rer", "c"]);
+    let short = TrainConfig { iters: 3, ..cfg };
+    let (a, b) = (
+        train_predictor(&data.trials, 3, true, None, &short, true).unwrap(),
+        train_predictor(&data.trials, 3, true, None, &short, true).unwrap(),
+    );
+    assert_eq!(a.weights, b.weights, "same seed, different weights");
+}
+
+/// Cross-entropy on hand-made logits, unweighted and class-weighted (PyTorch's
+/// `CrossEntropyLoss(weight)`: `Σ w_y·nll / Σ w_y`).
+#[test]
+fn cross_entropy_matches_hand_computed_values() {
+    use intentmotion_trainer::loss::{Normalisers, Targets, cross_entropy};
+    let dev = Device::Cpu;
+    let logits = Tensor::from_slice(&[2.0f32, 0.0, 0.0, 1.0], (2, 2), &dev).unwrap();
+    let targets = |w: [f32; 2]| Targets {
+        frames: Tensor::zeros((2, 10, FEATURES), candle_core::DType::F32, &dev).unwrap(),
+        end_effector: Tensor::zeros((2, 3), candle_core::DType::F32, &dev).unwrap(),
+        collaborative: Tensor::from_slice(&[1.0f32, 0.0], 2, &dev).unwrap(),
+        labels: Tensor::from_slice(&[0u32, 1], 2, &dev).unwrap(),
+        ce_weights: Tensor::from_slice(&w, 2, &dev).unwrap(),
+        norm: Normalisers { samples: 2, collaborative: 1, ce_weight: f64::from(w[0] + w[1]) },
+    };
+    let (nll0, nll1) = ((1.0 + (-2.0f64).exp()).ln(), (1.0 + (-1.0f64).exp()).ln());
+    for (w, want) in [([1.0, 1.0], (nll0 + nll1) / 2.0), ([1.0, 3.0], (nll0 + 3.0 * nll1) / 4.0)] {
+        let got = cross_entropy(&logits, &targets(w)).unwrap().to_scalar::<f32>().unwrap();
+        assert!((f64::from(got) - want).abs() < 1e-6, "weights {w:?}: {got} vs {want}");
+    }
+}

@@ -1,0 +1,29 @@
+//! IntentMotion with its weights: the `intentmotion_core` forward pass plus `static` weight
+//! tables that the crate's `build.rs` generates from a weight file.
+//!
+//! Select the weight files at build time with `INTENTMOTION_PREDICTOR_WEIGHTS` and
+//! `INTENTMOTION_CLASSIFIER_WEIGHTS` (defaults: the committed `weights/*.imw`), and the storage
+//! with `INTENTMOTION_WEIGHT_STORAGE=f32|int8` (default f32; [`Storage`] says which was built).
+//!
+//! ```
+//! use intentmotion::{Intention, PREDICTOR, Scratch, Window, FEATURES, FRAMES_IN};
+//!
+//! let window = Window::new([[0.5; FEATURES]; FRAMES_IN])?;
+//! let mut scratch = Scratch::new();
+//! let next = PREDICTOR.forward(&window, Intention::Collaborative, &mut scratch);
+//! assert!(next.iter().flatten().all(|x| x.is_finite()));
+//! # Ok::<(), intentmotion::WindowError>(())
+//! ```
+#![no_std]
+#![forbid(unsafe_code)]
+
+pub use intentmotion_core::*;
+
+/// The generated tables.
+mod tables {
+    include!(concat!(env!("OUT_DIR"), "/weights.rs"));
+}
+
+pub use tables::{
+    CLASSIFIER, CLASSIFIER_CRC32, CLASSIFIER_SOURCE, PREDICTOR, PREDICTOR_CRC32, PREDICTOR_SOURCE, Storage,
+};
