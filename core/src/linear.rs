@@ -9,13 +9,14 @@
 
 use crate::element::Element;
 
-/// Output rows computed together (register blocking over rows: each weight load is reused this often).
-pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 4 };
-/// Output columns computed together; 0 = all of them (hosts: the compiler vectorises across
-/// outputs). On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators, 5 weights and 1 activation
-/// in the 32 single-precision registers: 10 loads + 25 `vmla` per 25 multiply-adds (measured
-/// with the other tilings 4×5, 3×5, 3×6, 3×7, 4×6: this one executes the fewest instructions).
-pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 0 };
+/// Output rows computed together (register blocking over rows: each weight load is reused this
+/// often): 5 on the Cortex-M4F, 9 on hosts (27 = 3 × 9 rows in the temporal layers).
+pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 9 };
+/// Output columns computed together. On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators,
+/// 5 weights and 1 activation in the 32 single-precision registers: 10 loads + 25 `vmla` per
+/// 25 multiply-adds (measured with the other tilings 4×5, 3×5, 3×6, 3×7, 4×6: this one executes
+/// the fewest instructions). On hosts 16 columns are one 512-bit (or two 256-bit) vector.
+pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 16 };
 
 /// `out[r][o] = Σ_i a[r][i] · widen(b[i][o])`, summed in order of `i`.
 ///
@@ -29,8 +30,9 @@ pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
     matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS>(a, b, out);
 }
 
-/// [`matmul`] with an explicit tiling. Every tiling computes every output with the same sum in
-/// the same order, so all tilings give bit-identical results (tested).
+/// [`matmul`] with an explicit tiling: `TR × TC` tiles, then the remaining rows in tiles of 4, 2
+/// and 1 and the remaining columns in tiles of 8, 4, 2 and 1. Every tiling computes every output
+/// with the same sum in the same order, so all tilings give bit-identical results (tested).
 #[inline]
 pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, const TR: usize, const TC: usize>(
     a: &[[f32; I]; R],
@@ -42,34 +44,52 @@ pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, 
     for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
         row_tile::<E, TR, I, O, TC>(a_tile, b, out_tile);
     }
-    // The remaining rows (fewer than TR): pairs, then a single row.
-    let (a_pairs, a_single) = a_rest.as_chunks::<2>();
-    let (out_pairs, out_single) = out_rest.as_chunks_mut::<2>();
-    for (a_pair, out_pair) in a_pairs.iter().zip(out_pairs) {
-        row_tile::<E, 2, I, O, TC>(a_pair, b, out_pair);
-    }
-    for (a_row, out_row) in a_single.iter().zip(out_single) {
-        row_tile::<E, 1, I, O, TC>(core::array::from_ref(a_row), b, core::array::from_mut(out_row));
-    }
+    let rest = rows_in_tiles::<E, 4, I, O, TC>(a_rest, b, out_rest);
+    let rest = rows_in_tiles::<E, 2, I, O, TC>(rest.0, b, rest.1);
+    rows_in_tiles::<E, 1, I, O, TC>(rest.0, b, rest.1);
 }
 
-/// `T` output rows: all columns at once (`TC == 0`), or `TC` at a time plus single remainders.
+/// Computes as many whole tiles of `T` rows as `a` holds; returns the rows left over.
+#[inline(always)]
+fn rows_in_tiles<'a, 'o, E: Element, const T: usize, const I: usize, const O: usize, const TC: usize>(
+    a: &'a [[f32; I]],
+    b: &[[E; O]; I],
+    out: &'o mut [[f32; O]],
+) -> (&'a [[f32; I]], &'o mut [[f32; O]]) {
+    let (a_tiles, a_rest) = a.as_chunks::<T>();
+    let (out_tiles, out_rest) = out.as_chunks_mut::<T>();
+    for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
+        row_tile::<E, T, I, O, TC>(a_tile, b, out_tile);
+    }
+    (a_rest, out_rest)
+}
+
+/// `T` output rows: columns `TC` at a time, then the rest in tiles of 8, 4, 2 and 1.
 #[inline(always)]
 fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize>(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
     out: &mut [[f32; O]; T],
 ) {
-    if TC == 0 {
-        tile::<E, T, I, O, O>(a, b, 0, out);
-        return;
-    }
     let full = O.checked_div(TC).unwrap_or(0);
     for j in 0..full {
         tile::<E, T, I, O, TC>(a, b, j.saturating_mul(TC), out);
     }
-    for c in full.saturating_mul(TC)..O {
-        tile::<E, T, I, O, 1>(a, b, c, out);
+    let mut c0 = full.saturating_mul(TC);
+    if TC > 8 && O.saturating_sub(c0) >= 8 {
+        tile::<E, T, I, O, 8>(a, b, c0, out);
+        c0 = c0.saturating_add(8);
+    }
+    if TC > 4 && O.saturating_sub(c0) >= 4 {
+        tile::<E, T, I, O, 4>(a, b, c0, out);
+        c0 = c0.saturating_add(4);
+    }
+    if TC > 2 && O.saturating_sub(c0) >= 2 {
+        tile::<E, T, I, O, 2>(a, b, c0, out);
+        c0 = c0.saturating_add(2);
+    }
+    if TC > 1 && O.saturating_sub(c0) >= 1 {
+        tile::<E, T, I, O, 1>(a, b, c0, out);
     }
 }
 
@@ -185,9 +205,9 @@ mod tests {
             }
             let bits = |m: &[[f32; O]; R]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
             let mut host = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 4, 0>(&a, &b, &mut host);
+            matmul_tiled::<f32, R, I, O, 9, 16>(&a, &b, &mut host);
             let mut mcu = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 4, 5>(&a, &b, &mut mcu);
+            matmul_tiled::<f32, R, I, O, 5, 5>(&a, &b, &mut mcu);
             let mut odd = [[0.0; O]; R];
             matmul_tiled::<f32, R, I, O, 3, 7>(&a, &b, &mut odd);
             assert_eq!(bits(&host), bits(&reference), "host tiling {R}x{I}x{O}");
