@@ -12,9 +12,9 @@
 use crate::format::{FormatError, Storage, TensorVisitor};
 
 /// How a weight element is stored and turned back into an `f32` factor.
-pub trait Element: Copy + PartialEq + core::fmt::Debug + 'static {
+pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     /// Per-output-channel scales of a layer with `N` outputs: `()` for f32, bf16 bits for i8.
-    type Scales<const N: usize>: Copy + PartialEq + core::fmt::Debug;
+    type Scales<const N: usize>: Copy + PartialEq + core::fmt::Debug + Send + Sync;
     /// The zero element.
     const ZERO: Self;
     /// The weight-file storage tag of this element type.

@@ -1,5 +1,5 @@
-//! Evaluation: 25-frame rollouts of `core`'s f32 forward pass over every 50 + 25 window of a set
-//! of trials, per fold, with the true intention and with the classifier's, and the zero- and
+//! Evaluation: 25-frame rollouts of `core`'s forward pass (f32 or int8 weights, see [`Models`])
+//! over every 50 + 25 window of a set of trials, per fold, with the true intention and with the classifier's, and the zero- and
 //! constant-velocity baselines through the same metric code ([`crate::metrics`]).
 //!
 //! A window's true intention is the mode of its first 10 target frames' labels, a tie giving 0
@@ -10,21 +10,28 @@
 use std::fmt;
 
 use intentmotion_core::{
-    ClassifierWeights, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Window, WindowError,
+    ClassifierWeights, Element, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Window, WindowError,
 };
 
 use crate::data::{Trial, WindowSpec, Windows, windows};
 use crate::metrics::{Confusion, IntentionMetrics, MotionAccumulator, MotionMetrics, constant_velocity, zero_velocity};
 
-/// What to evaluate.
-#[derive(Clone, Copy)]
-pub struct Models<'a> {
+/// What to evaluate, with weights stored as `E` (`f32`, or `i8` for the quantized models).
+pub struct Models<'a, E: Element = f32> {
     /// The predictor (rolled out with the true intention, and with the classifier's).
-    pub predictor: Option<&'a PredictorWeights<f32>>,
+    pub predictor: Option<&'a PredictorWeights<E>>,
     /// The classifier (its intention metrics; without a predictor it is rolled out on its own
     /// motion output).
-    pub classifier: Option<&'a ClassifierWeights<f32>>,
+    pub classifier: Option<&'a ClassifierWeights<E>>,
 }
+
+impl<E: Element> Clone for Models<'_, E> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<E: Element> Copy for Models<'_, E> {}
 
 /// Evaluation settings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -136,7 +143,11 @@ impl Sums {
 ///
 /// # Errors
 /// No windows at all, an invalid window, or a hand joint ≥ 9.
-pub fn evaluate(trials: &[Trial], models: Models<'_>, cfg: &EvalConfig) -> Result<Vec<FoldReport>, EvalError> {
+pub fn evaluate<E: Element>(
+    trials: &[Trial],
+    models: Models<'_, E>,
+    cfg: &EvalConfig,
+) -> Result<Vec<FoldReport>, EvalError> {
     if cfg.hand >= JOINTS {
         return Err(EvalError::BadHand(cfg.hand));
     }
@@ -155,11 +166,11 @@ pub fn evaluate(trials: &[Trial], models: Models<'_>, cfg: &EvalConfig) -> Resul
 }
 
 /// Evaluates the 50 + 25 windows `w` cut from `trials` as fold `fold`.
-fn evaluate_windows(
+fn evaluate_windows<E: Element>(
     fold: usize,
     trials: &[Trial],
     w: &Windows,
-    models: Models<'_>,
+    models: Models<'_, E>,
     cfg: &EvalConfig,
 ) -> Result<FoldReport, EvalError> {
     let n = w.len();
@@ -211,11 +222,11 @@ fn intention_of(label: u8) -> Intention {
     if label == 1 { Intention::NonCollaborative } else { Intention::Collaborative }
 }
 
-fn evaluate_range(
+fn evaluate_range<E: Element>(
     trials: &[Trial],
     w: &Windows,
     range: std::ops::Range<usize>,
-    models: Models<'_>,
+    models: Models<'_, E>,
     hand: usize,
 ) -> Result<Sums, EvalError> {
     let mut sums = Sums::default();
@@ -251,11 +262,11 @@ fn hand_path(frames: &[Frame], hand: usize) -> Vec<[f32; 3]> {
     frames.iter().map(|f| [f[3 * hand], f[3 * hand + 1], f[3 * hand + 2]]).collect()
 }
 
-fn trajectory(
+fn trajectory<E: Element>(
     trials: &[Trial],
     w: &Windows,
     i: usize,
-    predictor: Option<&PredictorWeights<f32>>,
+    predictor: Option<&PredictorWeights<E>>,
     hand: usize,
 ) -> Result<Trajectory, EvalError> {
     let (input, truth) = (w.input(i), w.target(i));

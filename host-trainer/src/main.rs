@@ -101,6 +101,9 @@ enum Command {
         /// The weight file to write.
         #[arg(short, long)]
         output: PathBuf,
+        /// Write int8 weights (per-output-channel scales), as `INTENTMOTION_WEIGHT_STORAGE=int8` builds them.
+        #[arg(long)]
+        int8: bool,
     },
     /// The README's main command: on synthetic data, train briefly, evaluate, export, predict.
     Demo {
@@ -215,6 +218,10 @@ struct EvalArgs {
     /// Threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Evaluate the int8 models: the weights quantized exactly as `INTENTMOTION_WEIGHT_STORAGE=int8`
+    /// quantizes them for the firmware.
+    #[arg(long)]
+    int8: bool,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -412,7 +419,7 @@ fn run(cli: Cli) -> CliResult {
         }
         Command::Train { data, recipe, output, history } => train_command(&data, &recipe, &output, history.as_deref()),
         Command::Eval { data, eval } => eval_command(&data, &eval),
-        Command::Export { weights, output } => export(&weights, &output),
+        Command::Export { weights, output, int8 } => export(&weights, &output, int8),
         Command::Demo { out, iters, batch, trials, threads, quiet } => {
             demo(&DemoArgs { out, iters, batch, trials, threads, quiet })
         }
@@ -608,9 +615,9 @@ fn evaluation_trials(args: &DataArgs) -> Result<(Vec<Trial>, String), Box<dyn st
     }
 }
 
-/// `{"file", "kind", "parameters"}` of a loaded model.
-fn model_info(path: &Path, kind: &str, parameters: usize) -> serde_json::Value {
-    serde_json::json!({ "file": path.display().to_string(), "kind": kind, "parameters": parameters })
+/// `{"file", "kind", "parameters", "storage"}` of a loaded model.
+fn model_info(path: &Path, kind: &str, parameters: usize, storage: &str) -> serde_json::Value {
+    serde_json::json!({ "file": path.display().to_string(), "kind": kind, "parameters": parameters, "storage": storage })
 }
 
 fn eval_command(data: &DataArgs, args: &EvalArgs) -> CliResult {
@@ -618,15 +625,21 @@ fn eval_command(data: &DataArgs, args: &EvalArgs) -> CliResult {
     eprintln!("{line}");
     let predictor = args.weights.as_deref().map(load_predictor).transpose()?;
     let classifier = args.classifier.as_deref().map(load_classifier).transpose()?;
-    let models = Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() };
     let cfg = EvalConfig { hand: args.hand, stride: args.stride, threads: args.threads, ..EvalConfig::default() };
-    let folds = evaluate(&trials, models, &cfg)?;
+    let folds = if args.int8 {
+        let predictor = predictor.as_deref().map(|p| Box::new(p.quantize()));
+        let classifier = classifier.as_deref().map(|c| Box::new(c.quantize()));
+        evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?
+    } else {
+        evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?
+    };
+    let storage = if args.int8 { "int8" } else { "f32" };
     let mut info = serde_json::Map::new();
     if let (Some(path), Some(p)) = (&args.weights, &predictor) {
-        info.insert("predictor".into(), model_info(path, predictor_kind(p), p.parameters()));
+        info.insert("predictor".into(), model_info(path, predictor_kind(p), p.parameters(), storage));
     }
     if let (Some(path), Some(_)) = (&args.classifier, &classifier) {
-        info.insert("classifier".into(), model_info(path, "classifier", ClassifierWeights::<f32>::PARAMETERS));
+        info.insert("classifier".into(), model_info(path, "classifier", ClassifierWeights::<f32>::PARAMETERS, storage));
     }
     let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: args.hand };
     let table = report::markdown(&folds);
@@ -649,15 +662,20 @@ fn predictor_kind(p: &PredictorWeights<f32>) -> &'static str {
     if p.conditioned { "IntentMotion predictor" } else { "siMLPe predictor" }
 }
 
-fn export(weights: &Path, output: &Path) -> CliResult {
+fn export(weights: &Path, output: &Path, int8: bool) -> CliResult {
     let bytes = std::fs::read(weights).map_err(|e| format!("{}: {e}", weights.display()))?;
     let header = intentmotion_core::format::read_header(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?;
-    let out = match header.kind {
-        ModelKind::Classifier => load_classifier(weights)?.to_weight_file(),
-        ModelKind::Predictor | ModelKind::PredictorNoIntention => load_predictor(weights)?.to_weight_file(),
+    let out = match (header.kind, int8) {
+        (ModelKind::Classifier, false) => load_classifier(weights)?.to_weight_file(),
+        (ModelKind::Classifier, true) => load_classifier(weights)?.quantize().to_weight_file(),
+        (ModelKind::Predictor | ModelKind::PredictorNoIntention, false) => load_predictor(weights)?.to_weight_file(),
+        (ModelKind::Predictor | ModelKind::PredictorNoIntention, true) => {
+            load_predictor(weights)?.quantize().to_weight_file()
+        }
     };
     write_file(output, &out)?;
-    eprintln!("{}: {:?} → {} ({} bytes)", weights.display(), header.kind, output.display(), out.len());
+    let storage = if int8 { "int8" } else { "f32" };
+    eprintln!("{}: {:?} → {} ({storage}, {} bytes)", weights.display(), header.kind, output.display(), out.len());
     Ok(())
 }
 
@@ -714,8 +732,8 @@ fn demo(args: &DemoArgs) -> CliResult {
     let models = Models { predictor: Some(&predictor.weights), classifier: Some(&classifier.weights) };
     let ctx = ReportContext {
         models: serde_json::json!({
-            "predictor": model_info(&p_path, predictor_kind(&predictor.weights), predictor.weights.parameters()),
-            "classifier": model_info(&c_path, "classifier", ClassifierWeights::<f32>::PARAMETERS),
+            "predictor": model_info(&p_path, predictor_kind(&predictor.weights), predictor.weights.parameters(), "f32"),
+            "classifier": model_info(&c_path, "classifier", ClassifierWeights::<f32>::PARAMETERS, "f32"),
         }),
         data: format!("synthetic: {} trials, test fold {TEST_FOLD}", args.trials),
         test_fold: Some(TEST_FOLD),

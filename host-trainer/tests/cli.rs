@@ -99,10 +99,25 @@ fn train_eval_export_on_tiny_synthetic_data() {
         assert!(v.is_finite() && v >= 0.0, "{pointer} = {v}");
     }
     assert_eq!(number(&json, "/data/test_fold"), 9.0);
+    // The int8 models: same metrics, labelled as int8, close to the f32 figures.
+    let int8_report = dir.path("report-int8.json");
+    let args = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--stride", "10", "--int8"];
+    let models = ["--weights", s(&predictor), "--classifier", s(&classifier), "--json", s(&int8_report)];
+    ok(&[&["eval"], &args[..], &models[..]].concat());
+    let int8: Value = serde_json::from_str(&std::fs::read_to_string(&int8_report).unwrap()).unwrap();
+    assert_eq!(int8.pointer("/models/predictor/storage").and_then(Value::as_str), Some("int8"));
+    let (f32_body, int8_body) = (number(&json, "/mean/body_l2"), number(&int8, "/mean/body_l2"));
+    assert!((int8_body - f32_body).abs() <= 0.05 * f32_body, "int8 body L2 {int8_body} vs f32 {f32_body}");
     // export round-trips the file byte for byte.
     let exported = dir.path("exported.imw");
     ok(&["export", "--weights", s(&predictor), "-o", s(&exported)]);
     assert_eq!(std::fs::read(&predictor).unwrap(), std::fs::read(&exported).unwrap());
+    // export --int8 writes an int8 weight file (build.rs takes it as is): about a quarter of the size.
+    let quantized = dir.path("quantized.imw");
+    ok(&["export", "--int8", "--weights", s(&predictor), "-o", s(&quantized)]);
+    let (f32_len, int8_len) =
+        (std::fs::metadata(&predictor).unwrap().len(), std::fs::metadata(&quantized).unwrap().len());
+    assert!(int8_len * 3 < f32_len, "int8 file {int8_len} B, f32 file {f32_len} B");
 }
 
 /// A 50 × 27 window CSV with `edit` applied to line `line` (1-based, header is line 1).
