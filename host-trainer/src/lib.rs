@@ -5,11 +5,13 @@
 //! data/ (CSV | IRI | synthetic → windows)
 //!   → model (candle, = core's forward) + loss → train (Adam, cosine, shards)   → core weights
 //!   → eval (core rollouts, baselines) → metrics → report (JSON, markdown) + plot (PNG)
+//!   → dropout (the same rollouts through core's FrameStream with lost joints and frames)
 //! ablation: the paper's rows, each trained and evaluated
 //! ```
 
 pub mod ablation;
 pub mod data;
+pub mod dropout;
 pub mod eval;
 pub mod import;
 pub mod init;

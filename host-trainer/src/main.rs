@@ -12,6 +12,7 @@ use intentmotion_core::{
 use intentmotion_trainer::data::{
     Dataset, SyntheticConfig, Trial, csv::default_folds_file, generate, read_csv_dir, read_iri_dir,
 };
+use intentmotion_trainer::dropout::{self, Dropout, evaluate_dropout};
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::import::{ImportedModel, import};
 use intentmotion_trainer::loss::LossConfig;
@@ -138,6 +139,33 @@ enum Command {
         /// Output folder: ablation.json, ablation.md, per-row weight files, loss plot.
         #[arg(long, default_value = "ablation")]
         out: PathBuf,
+    },
+    /// Error growth under tracker losses: the predictor's 25-frame rollouts through `core`'s
+    /// FrameStream (the firmware's drop-out policy) with random joint drop-outs and whole-frame gaps.
+    Dropout {
+        #[command(flatten)]
+        data: DataArgs,
+        /// Predictor weight file.
+        #[arg(long)]
+        weights: PathBuf,
+        /// Joint drop-out probabilities to evaluate (each joint in each frame, independently).
+        #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.05, 0.1, 0.2])]
+        joint_rates: Vec<f64>,
+        /// Whole-frame gap lengths to evaluate (frames never sent), without joint drop-out.
+        #[arg(long, value_delimiter = ',', default_values_t = [2, 5, 10])]
+        gaps: Vec<usize>,
+        /// Mean frames between the starts of two gaps.
+        #[arg(long, default_value_t = 60.0)]
+        gap_every: f64,
+        /// Seed of the random losses.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Hand joint of the right-hand metric.
+        #[arg(long, default_value_t = intentmotion_core::RIGHT_WRIST, value_parser = parse_joint)]
+        hand: usize,
+        /// Write the reports as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Measure training speed: iterations/s at batch 256 and the projected 5000-iteration time.
     BenchTrain {
@@ -425,6 +453,23 @@ fn run(cli: Cli) -> CliResult {
         }
         Command::Ablation { data, recipe, pretrained, out } => {
             ablation_command(&data, &recipe, pretrained.as_deref(), &out)
+        }
+        Command::Dropout { data, weights, joint_rates, gaps, gap_every, seed, hand, json } => {
+            let (trials, line) = evaluation_trials(&data)?;
+            eprintln!("{line}");
+            let predictor = load_predictor(&weights)?;
+            let joint = joint_rates.iter().map(|&joint_rate| Dropout { joint_rate, ..Dropout::NONE });
+            let frame =
+                gaps.iter().map(|&gap_frames| Dropout { gap_frames, gap_rate: 1.0 / gap_every, ..Dropout::NONE });
+            let reports = joint
+                .chain(frame)
+                .map(|d| evaluate_dropout(&trials, &predictor, d, seed, hand))
+                .collect::<Result<Vec<_>, _>>()?;
+            println!("{}", dropout::markdown(&reports));
+            if let Some(path) = json {
+                write_file(&path, serde_json::to_string_pretty(&reports)?.as_bytes())?;
+            }
+            Ok(())
         }
         Command::BenchTrain { iters, batch, classifier, threads } => bench_train(iters, batch, classifier, threads),
         Command::Classify { weights, window, rollout } => {

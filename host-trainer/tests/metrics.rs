@@ -133,7 +133,7 @@ fn baselines_on_hand_made_trajectories() {
         Trial { name: "line".into(), fold: 0, end_effector: vec![[0.0; 3]; 75], intention: vec![0; 75], frames };
     let folds = evaluate(
         &Dataset { trials: vec![trial] }.trials,
-        Models { predictor: None, classifier: None },
+        Models::<f32> { predictor: None, classifier: None },
         &EvalConfig::default(),
     )
     .unwrap();
