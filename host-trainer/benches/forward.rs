@@ -11,7 +11,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use candle_core::{Device, Tensor};
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group};
 use intentmotion_core::protocol::{REPLY_CAPACITY, Session};
 use intentmotion_core::stream::StreamConfig;
 use intentmotion_core::{FEATURES, FRAMES_IN, Intention, RolloutScratch, Scratch, Window};
@@ -82,4 +82,30 @@ fn bench(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+/// Criterion's median estimate of benchmark `id`, in µs, if it was written after `since`.
+fn median_us(id: &str, since: std::time::SystemTime) -> Option<f64> {
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../target")), PathBuf::from);
+    let path = target.join("criterion").join(id).join("new/estimates.json");
+    if std::fs::metadata(&path).and_then(|m| m.modified()).ok()? < since {
+        return None;
+    }
+    let text = std::fs::read_to_string(path).ok()?;
+    let estimates: serde_json::Value = serde_json::from_str(&text).ok()?;
+    Some(estimates.pointer("/median/point_estimate")?.as_f64()? / 1e3)
+}
+
+fn main() {
+    let started = std::time::SystemTime::now();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    // The ratio of the medians measured side by side above (absent if either was filtered out).
+    let medians = (median_us("core predictor forward", started), median_us("candle predictor forward (peer)", started));
+    if let (Some(core), Some(peer)) = medians {
+        println!(
+            "predictor forward medians: core {core:.1} µs, candle {peer:.1} µs: core is {:.2}× faster",
+            peer / core
+        );
+    }
+}
