@@ -106,6 +106,13 @@ pub enum TrainError {
     NoWindows,
     /// Every loss term is switched off.
     NoLoss,
+    /// The classifier's training windows hold no sample of one intention: it could not learn to tell them apart.
+    MissingClass {
+        /// The intention label without samples.
+        class: usize,
+        /// Training windows (all of the other class).
+        windows: usize,
+    },
     /// The loss became NaN or infinite; training never continues past it.
     NonFinite {
         /// The iteration (0-based).
@@ -121,6 +128,9 @@ impl fmt::Display for TrainError {
             Self::Candle(e) => write!(f, "tensor error: {e}"),
             Self::NoWindows => write!(f, "no training windows: every training trial is shorter than 60 frames"),
             Self::NoLoss => write!(f, "every loss term is switched off"),
+            Self::MissingClass { class, windows } => {
+                write!(f, "none of the {windows} training windows has intention {class}: cannot train a classifier")
+            }
             Self::NonFinite { iteration, terms } => {
                 write!(f, "loss is not finite at iteration {iteration} ({terms}); stopping (try a lower --lr)")
             }
@@ -583,6 +593,9 @@ pub fn train_classifier(
     quiet: bool,
 ) -> Result<Trained<ClassifierWeights<f32>>, TrainError> {
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
+    if let Some(class) = windows.class_counts().iter().position(|&count| count == 0).filter(|_| !windows.is_empty()) {
+        return Err(TrainError::MissingClass { class, windows: windows.len() });
+    }
     let model = classifier_model(cfg.seed, init)?;
     let history = train(&Net::Classifier(model.clone()), &windows, cfg, quiet)?;
     Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })

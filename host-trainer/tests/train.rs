@@ -6,7 +6,7 @@ use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Intention, Predi
 use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows};
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model::{Classifier, Predictor, block};
-use intentmotion_trainer::train::{Adam, TrainConfig, cosine_lr, train_predictor};
+use intentmotion_trainer::train::{Adam, TrainConfig, TrainError, cosine_lr, train_classifier, train_predictor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -207,6 +207,27 @@ fn a_short_run_reduces_the_loss_and_is_deterministic() {
         train_predictor(&data.trials, 3, true, None, &short, true).unwrap(),
     );
     assert_eq!(a.weights, b.weights, "same seed, different weights");
+}
+
+/// Training that cannot work stops with an error instead of writing a model: a classifier
+/// whose data has one intention only, and a loss that blows up (a learning rate of 1e9).
+#[test]
+fn hopeless_training_stops_with_a_clear_error() {
+    let mut data = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() });
+    for trial in &mut data.trials {
+        trial.intention.fill(0);
+    }
+    let cfg = TrainConfig { iters: 2, batch: 4, ..TrainConfig::default() };
+    let err = train_classifier(&data.trials, 20, None, &cfg, true).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(err.contains("has intention 1: cannot train a classifier"), "{err}");
+
+    let data = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() });
+    let wild = TrainConfig { iters: 20, batch: 4, lr_max: 1e9, lr_min: 1e9, ..TrainConfig::default() };
+    match train_predictor(&data.trials, 20, true, None, &wild, true) {
+        Err(TrainError::NonFinite { iteration, terms }) => println!("stopped at iteration {iteration}: {terms}"),
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("a learning rate of 1e9 trained to a finite loss"),
+    }
 }
 
 /// Cross-entropy on hand-made logits, unweighted and class-weighted (PyTorch's
