@@ -79,8 +79,11 @@ pub struct FoldReport {
     pub true_intention: Option<MotionMetrics>,
     /// The predictor rolled out with the classifier's labels.
     pub classifier_intention: Option<MotionMetrics>,
-    /// The classifier's labels against the true ones.
+    /// The classifier's label of the observed window (the first rollout step) against the true one.
     pub intention: Option<IntentionMetrics>,
+    /// The mode of the classifier's 3 rollout-step labels (steps 2 and 3 see predicted frames)
+    /// against the true one.
+    pub rollout_intention: Option<IntentionMetrics>,
     /// The zero-velocity baseline.
     pub zero_velocity: MotionMetrics,
     /// The constant-velocity baseline.
@@ -124,7 +127,8 @@ impl std::error::Error for EvalError {}
 struct Sums {
     true_intention: MotionAccumulator,
     classifier_intention: MotionAccumulator,
-    confusion: Confusion,
+    observed_confusion: Confusion,
+    rollout_confusion: Confusion,
     zero_velocity: MotionAccumulator,
     constant_velocity: MotionAccumulator,
 }
@@ -133,7 +137,8 @@ impl Sums {
     fn merge(&mut self, other: &Self) {
         self.true_intention.merge(&other.true_intention);
         self.classifier_intention.merge(&other.classifier_intention);
-        self.confusion.merge(&other.confusion);
+        self.observed_confusion.merge(&other.observed_confusion);
+        self.rollout_confusion.merge(&other.rollout_confusion);
         self.zero_velocity.merge(&other.zero_velocity);
         self.constant_velocity.merge(&other.constant_velocity);
     }
@@ -202,7 +207,8 @@ fn evaluate_windows<E: Element>(
         windows: n,
         true_intention: models.predictor.map(|_| sums.true_intention.finish()),
         classifier_intention: models.predictor.and(models.classifier).map(|_| sums.classifier_intention.finish()),
-        intention: models.classifier.map(|_| sums.confusion.finish()),
+        intention: models.classifier.map(|_| sums.observed_confusion.finish()),
+        rollout_intention: models.classifier.map(|_| sums.rollout_confusion.finish()),
         zero_velocity: sums.zero_velocity.finish(),
         constant_velocity: sums.constant_velocity.finish(),
         trajectories,
@@ -252,7 +258,9 @@ fn evaluate_range<E: Element>(
                 }
                 None => c.self_rollout(&win, &mut scratch),
             };
-            sums.confusion.add(usize::from(label), labelled.intention.label());
+            let [observed, ..] = labelled.steps;
+            sums.observed_confusion.add(usize::from(label), observed.intention.label());
+            sums.rollout_confusion.add(usize::from(label), labelled.intention.label());
         }
     }
     Ok(sums)

@@ -2,8 +2,10 @@
 //!
 //! The evaluation JSON (`intentmotion eval --json`) is documented in the README; in short:
 //! `models`, `data`, `settings`, `folds[]` (per fold: `true_intention`, `classifier_intention`,
-//! `intention`, `baselines`), `mean` (the mean over folds of the true-intention metrics, plus
-//! `f1_macro`, `accuracy` and `classifier_intention`), and `baselines` (mean over folds).
+//! `intention`, `rollout_intention`, `baselines`), `mean` (the mean over folds of the true-intention
+//! metrics, plus `f1_macro` and `accuracy` of the observed window's label, `rollout_f1_macro` and
+//! `rollout_accuracy` of the mode of 3 rollout steps, and `classifier_intention`), and `baselines`
+//! (mean over folds).
 
 use serde_json::{Value, json};
 
@@ -37,8 +39,10 @@ pub struct Means {
     pub true_intention: Option<MotionMetrics>,
     /// Classifier-label rollout.
     pub classifier_intention: Option<MotionMetrics>,
-    /// Intention metrics.
+    /// Intention metrics of the observed window's label.
     pub intention: Option<IntentionMetrics>,
+    /// Intention metrics of the mode of 3 rollout steps.
+    pub rollout_intention: Option<IntentionMetrics>,
     /// Zero velocity.
     pub zero_velocity: MotionMetrics,
     /// Constant velocity.
@@ -51,11 +55,15 @@ pub fn means(folds: &[FoldReport]) -> Means {
         let v: Vec<&MotionMetrics> = folds.iter().filter_map(f).collect();
         (!v.is_empty()).then(|| MotionMetrics::mean(&v))
     };
-    let intention: Vec<&IntentionMetrics> = folds.iter().filter_map(|f| f.intention.as_ref()).collect();
+    let mean_intention = |f: &dyn Fn(&FoldReport) -> Option<&IntentionMetrics>| {
+        let v: Vec<&IntentionMetrics> = folds.iter().filter_map(f).collect();
+        (!v.is_empty()).then(|| IntentionMetrics::mean(&v))
+    };
     Means {
         true_intention: some(&|f| f.true_intention.as_ref()),
         classifier_intention: some(&|f| f.classifier_intention.as_ref()),
-        intention: (!intention.is_empty()).then(|| IntentionMetrics::mean(&intention)),
+        intention: mean_intention(&|f| f.intention.as_ref()),
+        rollout_intention: mean_intention(&|f| f.rollout_intention.as_ref()),
         zero_velocity: MotionMetrics::mean(&folds.iter().map(|f| &f.zero_velocity).collect::<Vec<_>>()),
         constant_velocity: MotionMetrics::mean(&folds.iter().map(|f| &f.constant_velocity).collect::<Vec<_>>()),
     }
@@ -77,6 +85,7 @@ pub fn report_json(ctx: &ReportContext, folds: &[FoldReport]) -> Value {
                 "true_intention": f.true_intention.as_ref().map(to_value),
                 "classifier_intention": f.classifier_intention.as_ref().map(to_value),
                 "intention": f.intention.as_ref().map(to_value),
+                "rollout_intention": f.rollout_intention.as_ref().map(to_value),
                 "baselines": {
                     "zero_velocity": to_value(&f.zero_velocity),
                     "constant_velocity": to_value(&f.constant_velocity),
@@ -90,6 +99,11 @@ pub fn report_json(ctx: &ReportContext, folds: &[FoldReport]) -> Value {
             map.insert("f1_macro".into(), json!(i.f1_macro));
             map.insert("accuracy".into(), json!(i.accuracy));
             map.insert("intention".into(), to_value(i));
+        }
+        if let Some(i) = &m.rollout_intention {
+            map.insert("rollout_f1_macro".into(), json!(i.f1_macro));
+            map.insert("rollout_accuracy".into(), json!(i.accuracy));
+            map.insert("rollout_intention".into(), to_value(i));
         }
         map.insert("classifier_intention".into(), m.classifier_intention.as_ref().map(to_value).unwrap_or(Value::Null));
     }
@@ -151,11 +165,16 @@ pub fn markdown(folds: &[FoldReport]) -> String {
         fold_list.join(", "),
         motion_rows(&rows)
     );
-    if let Some(i) = &m.intention {
-        out.push_str(&format!(
-            "\nintention (mode of 3 rollout steps): accuracy {:.3}, macro-F1 {:.3} (F1 per class {:.3} / {:.3})\n",
-            i.accuracy, i.f1_macro, i.f1_per_class[0], i.f1_per_class[1]
-        ));
+    for (what, metrics) in [("observed window", &m.intention), ("mode of 3 rollout steps", &m.rollout_intention)] {
+        if let Some(i) = metrics {
+            out.push_str(&format!(
+                "\nintention ({what}): accuracy {:.3}, macro-F1 {:.3} (F1 per class {:.3} / {:.3})",
+                i.accuracy, i.f1_macro, i.f1_per_class[0], i.f1_per_class[1]
+            ));
+        }
+    }
+    if m.intention.is_some() {
+        out.push('\n');
     }
     out
 }

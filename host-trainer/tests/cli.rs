@@ -88,6 +88,8 @@ fn train_eval_export_on_tiny_synthetic_data() {
         "/mean/pct_under_0_30",
         "/mean/f1_macro",
         "/mean/accuracy",
+        "/mean/rollout_f1_macro",
+        "/mean/rollout_accuracy",
         "/mean/classifier_intention/body_l2",
         "/baselines/zero_velocity/body_l2",
         "/baselines/constant_velocity/right_hand_l2",
