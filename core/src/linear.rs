@@ -2,8 +2,8 @@
 //!
 //! Every product in the model — DCT, fc_in, the 48 temporal layers, fc_out, the IDCT rows and
 //! the classifier head — is `out[r][o] = Σ_i a[r][i] · b[i][o]` with the sum taken in order
-//! `i = 0, 1, …` starting from `0.0`, each term rounded to f32 and added separately (Rust
-//! never fuses a multiply and an add). That single accumulation order is what makes a
+//! `i = 0, 1, …` starting from the `i = 0` term, each term rounded to f32 and added separately
+//! (Rust never fuses a multiply and an add). That single accumulation order is what makes a
 //! host build and a Cortex-M4F build produce bit-identical outputs, however each target's
 //! compiler schedules or vectorises the independent outputs.
 
@@ -94,6 +94,12 @@ fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC
 }
 
 /// The register tile: `out[t][c0 + c] = Σ_i a[t][i] · b[i][c0 + c]` for `t < T`, `c < C`.
+///
+/// The sum starts from the `i = 0` product itself (`0.0 + p` differs from `p` only in turning a
+/// `-0.0` into `+0.0`), which saves initialising the accumulators; `i = 1` is taken before the
+/// loop too, so that the loop runs an even number of times for the even `I` of the model (LLVM
+/// unrolls it by 2, and an odd count costs an exit test inside: 6.29 M instead of 6.54 M
+/// instructions per forward on the Cortex-M4F, measured).
 #[inline(always)]
 fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize>(
     a: &[[f32; I]; T],
@@ -102,18 +108,38 @@ fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usi
     out: &mut [[f32; O]; T],
 ) {
     let mut acc = [[0.0f32; C]; T];
-    for (i, b_row) in b.iter().enumerate() {
-        let Some(w) = b_row.get(c0..).and_then(<[E]>::first_chunk::<C>) else { return };
-        for (acc_row, a_row) in acc.iter_mut().zip(a) {
-            let x = a_row.get(i).copied().unwrap_or(0.0);
-            for (sum, &w) in acc_row.iter_mut().zip(w) {
-                *sum += x * w.widen();
-            }
-        }
+    let mut rows = b.iter().enumerate();
+    if let Some((i, b_row)) = rows.next() {
+        accumulate::<E, T, I, O, C, true>(&mut acc, a, i, b_row, c0);
+    }
+    if let Some((i, b_row)) = rows.next() {
+        accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
+    }
+    for (i, b_row) in rows {
+        accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
     }
     for (out_row, acc_row) in out.iter_mut().zip(&acc) {
         if let Some(dst) = out_row.get_mut(c0..).and_then(<[f32]>::first_chunk_mut::<C>) {
             *dst = *acc_row;
+        }
+    }
+}
+
+/// One input of a tile: `acc[t][c] (+)= a[t][i] · b[i][c0 + c]`, the sum's first term when `FIRST`.
+#[inline(always)]
+fn accumulate<E: Element, const T: usize, const I: usize, const O: usize, const C: usize, const FIRST: bool>(
+    acc: &mut [[f32; C]; T],
+    a: &[[f32; I]; T],
+    i: usize,
+    b_row: &[E; O],
+    c0: usize,
+) {
+    let Some(w) = b_row.get(c0..).and_then(<[E]>::first_chunk::<C>) else { return };
+    for (acc_row, a_row) in acc.iter_mut().zip(a) {
+        let x = a_row.get(i).copied().unwrap_or(0.0);
+        for (sum, &w) in acc_row.iter_mut().zip(w) {
+            let product = x * w.widen();
+            *sum = if FIRST { product } else { *sum + product };
         }
     }
 }
@@ -196,8 +222,8 @@ mod tests {
             let mut reference = [[0.0f32; O]; R];
             for r in 0..R {
                 for o in 0..O {
-                    let mut sum = 0.0f32;
-                    for i in 0..I {
+                    let mut sum = a[r][0] * b[0][o];
+                    for i in 1..I {
                         sum += a[r][i] * b[i][o];
                     }
                     reference[r][o] = sum;
@@ -221,6 +247,17 @@ mod tests {
         check::<1, 27, 128>(); // head
         check::<1, 128, 64>();
         check::<1, 64, 2>();
+    }
+
+    /// The sum starts from its first term: a `-0.0` product stays `-0.0` (a sum from `0.0` would
+    /// give `+0.0`), on every tiling.
+    #[test]
+    fn the_sum_starts_from_the_first_product() {
+        let a = [[-1.0f32, 0.0]; 3];
+        let b = [[0.0f32; 3], [-0.0; 3]];
+        let mut out = [[1.0f32; 3]; 3];
+        matmul(&a, &b, &mut out);
+        assert!(out.iter().flatten().all(|v| v.to_bits() == (-0.0f32).to_bits()), "{out:?}");
     }
 
     #[test]
