@@ -456,8 +456,8 @@ const fn crc_table() -> [u32; 256] {
     table
 }
 
-/// Writing weight files (host only).
-#[cfg(feature = "std")]
+/// Writing weight files (host only; the tests use it too).
+#[cfg(any(feature = "std", test))]
 mod write {
     use std::boxed::Box;
     use std::vec::Vec;
@@ -532,24 +532,6 @@ mod tests {
 
     use super::*;
 
-    /// Writes tensors like the host writer (which needs the `std` feature).
-    struct Writer(Vec<u8>);
-
-    impl TensorVisitor for Writer {
-        fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
-            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
-            Ok(())
-        }
-        fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
-            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
-            Ok(())
-        }
-        fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
-            self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
-            Ok(())
-        }
-    }
-
     /// Fills tensors with distinct small values (f32), a ramp (i8) and positive scales.
     struct Fill(u32);
 
@@ -571,31 +553,14 @@ mod tests {
         }
     }
 
-    fn file(kind: ModelKind, storage: Storage, payload: &[u8]) -> Vec<u8> {
-        let mut out = MAGIC.to_vec();
-        out.extend_from_slice(&VERSION.to_le_bytes());
-        out.extend_from_slice(&[kind as u8, storage as u8]);
-        for (_, dim) in DIMS {
-            out.extend_from_slice(&(dim as u16).to_le_bytes());
-        }
-        out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
-        out.extend_from_slice(&crc32(payload).to_le_bytes());
-        out.extend_from_slice(payload);
-        out
-    }
-
     fn predictor<E: Element>(weights: &mut PredictorWeights<E>) -> Vec<u8> {
         weights.visit(&mut Fill(7)).unwrap();
-        let mut w = Writer(Vec::new());
-        weights.visit(&mut w).unwrap();
-        file(weights.kind(), E::STORAGE, &w.0)
+        weights.to_weight_file()
     }
 
     fn classifier<E: Element>(weights: &mut ClassifierWeights<E>) -> Vec<u8> {
         weights.visit(&mut Fill(9)).unwrap();
-        let mut w = Writer(Vec::new());
-        weights.visit(&mut w).unwrap();
-        file(ModelKind::Classifier, E::STORAGE, &w.0)
+        weights.to_weight_file()
     }
 
     /// Rewrites the header's payload length and CRC to match what follows it.

@@ -253,24 +253,10 @@ fn train_and_eval_on_the_iri_layout() {
         lines.insert(5, "1,2,3".into()); // a short line: skipped
         std::fs::write(scenario.join("take_01.txt"), lines.join("\n")).unwrap();
     }
-    let out = run(&[
-        "train",
-        "--data",
-        s(&root),
-        "--format",
-        "iri",
-        "--test-fold",
-        "1",
-        "--iters",
-        "1",
-        "--batch",
-        "2",
-        "--stride",
-        "10",
-        "--quiet",
-        "-o",
-        s(&dir.path("p.imw")),
-    ]);
+    let data = ["--data", s(&root), "--format", "iri", "--test-fold", "1"];
+    let predictor = dir.path("p.imw");
+    let training = ["--iters", "1", "--batch", "2", "--stride", "10", "--quiet", "-o", s(&predictor)];
+    let out = run(&[&["train"], &data[..], &training[..]].concat());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(
@@ -278,19 +264,7 @@ fn train_and_eval_on_the_iri_layout() {
         "{stderr}"
     );
     let report = dir.path("r.json");
-    ok(&[
-        "eval",
-        "--data",
-        s(&root),
-        "--format",
-        "iri",
-        "--test-fold",
-        "1",
-        "--weights",
-        s(&dir.path("p.imw")),
-        "--json",
-        s(&report),
-    ]);
+    ok(&[&["eval"], &data[..], &["--weights", s(&predictor), "--json", s(&report)]].concat());
     let json: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(number(&json, "/data/windows"), 6.0);
 }
