@@ -75,22 +75,26 @@ fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC
     for j in 0..full {
         tile::<E, T, I, O, TC>(a, b, j.saturating_mul(TC), out);
     }
-    let mut c0 = full.saturating_mul(TC);
-    if TC > 8 && O.saturating_sub(c0) >= 8 {
-        tile::<E, T, I, O, 8>(a, b, c0, out);
-        c0 = c0.saturating_add(8);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 8>(a, b, full.saturating_mul(TC), out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 4>(a, b, c0, out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 2>(a, b, c0, out);
+    cols_in_tile::<E, T, I, O, TC, 1>(a, b, c0, out);
+}
+
+/// One tile of `C` columns from `c0` if `C < TC` and that many columns remain; returns the next
+/// column.
+#[inline(always)]
+fn cols_in_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize, const C: usize>(
+    a: &[[f32; I]; T],
+    b: &[[E; O]; I],
+    c0: usize,
+    out: &mut [[f32; O]; T],
+) -> usize {
+    if C >= TC || O.saturating_sub(c0) < C {
+        return c0;
     }
-    if TC > 4 && O.saturating_sub(c0) >= 4 {
-        tile::<E, T, I, O, 4>(a, b, c0, out);
-        c0 = c0.saturating_add(4);
-    }
-    if TC > 2 && O.saturating_sub(c0) >= 2 {
-        tile::<E, T, I, O, 2>(a, b, c0, out);
-        c0 = c0.saturating_add(2);
-    }
-    if TC > 1 && O.saturating_sub(c0) >= 1 {
-        tile::<E, T, I, O, 1>(a, b, c0, out);
-    }
+    tile::<E, T, I, O, C>(a, b, c0, out);
+    c0.saturating_add(C)
 }
 
 /// The register tile: `out[t][c0 + c] = Σ_i a[t][i] · b[i][c0 + c]` for `t < T`, `c < C`.

@@ -11,14 +11,14 @@
 //! `intentmotion eval` (tested).
 
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
-use intentmotion_core::{FRAMES_IN, Intention, JOINTS, PredictorWeights, ROLLOUT_FRAMES, RolloutScratch};
+use intentmotion_core::{FRAMES_IN, JOINTS, PredictorWeights, ROLLOUT_FRAMES, RolloutScratch};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::data::Trial;
 use crate::data::windows::window_label;
-use crate::eval::EvalError;
+use crate::eval::{EvalError, intention_of};
 use crate::metrics::{MotionAccumulator, MotionMetrics};
 
 /// The tracker's frame period the trials are replayed at (30 Hz).
@@ -102,8 +102,7 @@ pub fn evaluate_dropout(
             };
             windows += 1;
             let (true, Ok(window)) = (sent, stream.window()) else { continue };
-            let label = window_label(&trial.intention[t + 1..t + 1 + ROLLOUT_FRAMES]);
-            let intention = if label == 1 { Intention::NonCollaborative } else { Intention::Collaborative };
+            let intention = intention_of(window_label(&trial.intention[t + 1..t + 1 + ROLLOUT_FRAMES]));
             motion.add(&predictor.rollout(&window, intention, &mut scratch), truth, hand);
             ready += 1;
         }

@@ -1,6 +1,7 @@
 //! Evaluation: 25-frame rollouts of `core`'s forward pass (f32 or int8 weights, see [`Models`])
-//! over every 50 + 25 window of a set of trials, per fold, with the true intention and with the classifier's, and the zero- and
-//! constant-velocity baselines through the same metric code ([`crate::metrics`]).
+//! over every 50 + 25 window of a set of trials, per fold, with the true intention and with the
+//! classifier's, and the zero- and constant-velocity baselines through the same metric code
+//! ([`crate::metrics`]).
 //!
 //! A window's true intention is the mode of its first 10 target frames' labels, a tie giving 0
 //! ([`crate::data::windows`]); the classifier's is the mode of its 3 rollout-step labels
@@ -224,7 +225,8 @@ fn window(trials: &[Trial], w: &Windows, i: usize) -> Result<Window, EvalError> 
     })
 }
 
-fn intention_of(label: u8) -> Intention {
+/// The intention of a window label (0 collaborative, 1 not).
+pub(crate) fn intention_of(label: u8) -> Intention {
     if label == 1 { Intention::NonCollaborative } else { Intention::Collaborative }
 }
 

@@ -49,21 +49,19 @@ pub struct Means {
     pub constant_velocity: MotionMetrics,
 }
 
+/// `mean` of the folds' `part`, where present (`None` if no fold has it).
+fn mean_of<T>(folds: &[FoldReport], part: impl Fn(&FoldReport) -> Option<&T>, mean: impl Fn(&[&T]) -> T) -> Option<T> {
+    let present: Vec<&T> = folds.iter().filter_map(part).collect();
+    (!present.is_empty()).then(|| mean(&present))
+}
+
 /// Means over folds.
 pub fn means(folds: &[FoldReport]) -> Means {
-    let some = |f: &dyn Fn(&FoldReport) -> Option<&MotionMetrics>| {
-        let v: Vec<&MotionMetrics> = folds.iter().filter_map(f).collect();
-        (!v.is_empty()).then(|| MotionMetrics::mean(&v))
-    };
-    let mean_intention = |f: &dyn Fn(&FoldReport) -> Option<&IntentionMetrics>| {
-        let v: Vec<&IntentionMetrics> = folds.iter().filter_map(f).collect();
-        (!v.is_empty()).then(|| IntentionMetrics::mean(&v))
-    };
     Means {
-        true_intention: some(&|f| f.true_intention.as_ref()),
-        classifier_intention: some(&|f| f.classifier_intention.as_ref()),
-        intention: mean_intention(&|f| f.intention.as_ref()),
-        rollout_intention: mean_intention(&|f| f.rollout_intention.as_ref()),
+        true_intention: mean_of(folds, |f| f.true_intention.as_ref(), MotionMetrics::mean),
+        classifier_intention: mean_of(folds, |f| f.classifier_intention.as_ref(), MotionMetrics::mean),
+        intention: mean_of(folds, |f| f.intention.as_ref(), IntentionMetrics::mean),
+        rollout_intention: mean_of(folds, |f| f.rollout_intention.as_ref(), IntentionMetrics::mean),
         zero_velocity: MotionMetrics::mean(&folds.iter().map(|f| &f.zero_velocity).collect::<Vec<_>>()),
         constant_velocity: MotionMetrics::mean(&folds.iter().map(|f| &f.constant_velocity).collect::<Vec<_>>()),
     }
