@@ -1,4 +1,5 @@
-//! The siMLPe backbone's forward pass: DCT → fc_in → (+ offset) → 48 blocks → fc_out.
+//! The siMLPe backbone's forward pass: DCT → fc_in → (+ offset) → 48 blocks, then fc_out on
+//! just what the predictor or the classifier reads.
 //!
 //! ```text
 //! window      [50 frames][27]        oldest first
@@ -6,18 +7,31 @@
 //! fc_in (each row)        [50][27]             spare
 //! transpose + offset      [27][50]             feature_major   (offset: intention embedding or 0)
 //! 48 × z += LN(temporal z)  [27][50] → [27][50]  temporal holds temporal(z)
-//! transpose               [50][27]             frame_major
-//! fc_out (each row)       [50][27]             coefficients    (DCT domain)
 //! ```
+//!
+//! The model then applies fc_out (Linear 27 → 27, over features) to all 50 DCT rows and the
+//! inverse DCT (over time) to the result. The two act on different axes, so they commute:
+//!
+//! ```text
+//! motion:  z · IDCT_COLS        [27][10]  idct_features   (IDCT rows 0..10 of z)
+//!          transpose            [10][27]  idct_frames
+//!          fc_out W (each row)  [10][27]  + bias · IDCT_ROW_SUMS[t] + last observed frame
+//! pooled:  mean of z[.][0..10]  [27]      (DCT rows 0..10, as the classifier reads them)
+//!          fc_out (W, bias)     [27]
+//! ```
+//!
+//! fc_out runs on 10 rows (predictor) or 1 row (classifier) instead of 50: 29 k and 36 k fewer
+//! multiply-adds per forward. Only the rounding differs from the reference order (the parity
+//! tests bound it against the float64 reference).
 
-use crate::dct::DCT;
-use crate::dims::{FEATURES, FRAMES_IN, Frame};
+use crate::dct::{DCT, IDCT_COLS, IDCT_ROW_SUMS};
+use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
 use crate::weights::Backbone;
 
-/// Caller-owned working memory of one forward pass (21.6 KB; reused, never initialised per call).
+/// Caller-owned working memory of one forward pass (23.8 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
 pub struct Scratch {
     /// `[50][27]`: DCT of the window, later the blocks' output transposed back.
@@ -28,8 +42,10 @@ pub struct Scratch {
     feature_major: [[f32; FRAMES_IN]; FEATURES],
     /// `[27][50]`: one temporal layer's output.
     temporal: [[f32; FRAMES_IN]; FEATURES],
-    /// `[50][27]`: fc_out's output, in the DCT domain.
-    pub(crate) coefficients: [[f32; FEATURES]; FRAMES_IN],
+    /// `[27][10]`: IDCT rows 0..10 of `z`.
+    idct_features: [[f32; FRAMES_OUT]; FEATURES],
+    /// `[10][27]`: the same, frame-major.
+    idct_frames: [Frame; FRAMES_OUT],
 }
 
 impl Scratch {
@@ -40,7 +56,8 @@ impl Scratch {
             spare: [[0.0; FEATURES]; FRAMES_IN],
             feature_major: [[0.0; FRAMES_IN]; FEATURES],
             temporal: [[0.0; FRAMES_IN]; FEATURES],
-            coefficients: [[0.0; FEATURES]; FRAMES_IN],
+            idct_features: [[0.0; FRAMES_OUT]; FEATURES],
+            idct_frames: [[0.0; FEATURES]; FRAMES_OUT],
         }
     }
 }
@@ -52,10 +69,11 @@ impl Default for Scratch {
 }
 
 impl<E: Element> Backbone<E> {
-    /// Runs the backbone on `window`, adding `offset` to every DCT row after fc_in; leaves
-    /// fc_out's output (`[50][27]`, DCT domain) in `scratch.coefficients`.
+    /// Runs the backbone up to the blocks' output on `window`, adding `offset` to every DCT row
+    /// after fc_in; leaves `z` (`[27][50]`) in `scratch` for [`Backbone::motion`] and
+    /// [`Backbone::pooled`].
     pub(crate) fn forward(&self, window: &[Frame; FRAMES_IN], offset: &[f32; FEATURES], scratch: &mut Scratch) {
-        let Scratch { frame_major, spare, feature_major, temporal, coefficients } = scratch;
+        let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
         matmul(&DCT, window, frame_major);
         self.fc_in.apply(frame_major, spare);
         transpose(spare, feature_major);
@@ -68,8 +86,36 @@ impl<E: Element> Backbone<E> {
             block.temporal.apply(feature_major, temporal);
             add_layer_norm(feature_major, temporal, &block.alpha, &block.beta);
         }
-        transpose(feature_major, frame_major);
-        self.fc_out.apply(frame_major, coefficients);
+    }
+
+    /// The 10 predicted frames from the `z` left in `scratch` by [`Backbone::forward`]: rows
+    /// 0..10 of IDCT(fc_out(z)), plus the last frame of `frames`.
+    pub(crate) fn motion(&self, frames: &[Frame; FRAMES_IN], scratch: &mut Scratch) -> [Frame; FRAMES_OUT] {
+        let Scratch { feature_major, idct_features, idct_frames, .. } = scratch;
+        matmul(feature_major, &IDCT_COLS, idct_features);
+        transpose(idct_features, idct_frames);
+        let mut out = [[0.0; FEATURES]; FRAMES_OUT];
+        self.fc_out.matrix.apply(idct_frames, &mut out);
+        let last = frames.last().unwrap_or(&[0.0; FEATURES]);
+        for (row, &bias_weight) in out.iter_mut().zip(&IDCT_ROW_SUMS) {
+            for ((value, &bias), &offset) in row.iter_mut().zip(&self.fc_out.bias).zip(last) {
+                *value = (*value + bias_weight * bias) + offset;
+            }
+        }
+        out
+    }
+
+    /// The mean of DCT rows 0..10 of fc_out(z), from the `z` left in `scratch` by
+    /// [`Backbone::forward`]: fc_out applied to the mean of `z`'s rows 0..10.
+    pub(crate) fn pooled(&self, scratch: &Scratch) -> [f32; FEATURES] {
+        let mut mean = [0.0f32; FEATURES];
+        for (m, row) in mean.iter_mut().zip(&scratch.feature_major) {
+            *m = row.iter().take(FRAMES_OUT).fold(0.0, |sum, &x| sum + x) / FRAMES_OUT as f32;
+        }
+        let mut pooled = [[0.0; FEATURES]; 1];
+        self.fc_out.apply(&[mean], &mut pooled);
+        let [pooled] = pooled;
+        pooled
     }
 }
 

@@ -1,8 +1,8 @@
 //! The intention classifier: backbone (no embedding) → mean of DCT rows 0..10 → MLP head.
 //!
 //! ```text
-//! backbone(window, 0)                  → coefficients [50][27]   (DCT domain)
-//! mean of coefficient rows 0..10       → head input  [27]
+//! backbone(window, 0)                  → z [27][50]              (DCT domain)
+//! mean of fc_out(z)'s rows 0..10       → head input  [27]        (Backbone::pooled)
 //! 27 → 128 → ReLU → 64 → ReLU → 2      → logits      [2]
 //! argmax (tie → label 0)               → Intention
 //! ```
@@ -91,16 +91,7 @@ impl<E: Element> ClassifierWeights<E> {
 
     fn classify_frames(&self, frames: &[Frame; FRAMES_IN], scratch: &mut Scratch) -> Classification {
         self.backbone.forward(frames, &[0.0; FEATURES], scratch);
-        let mut pooled = [0.0f32; FEATURES];
-        for row in scratch.coefficients.iter().take(FRAMES_OUT) {
-            for (p, &x) in pooled.iter_mut().zip(row) {
-                *p += x;
-            }
-        }
-        for p in &mut pooled {
-            *p /= FRAMES_OUT as f32;
-        }
-        let logits = self.head.forward(&pooled);
+        let logits = self.head.forward(&self.backbone.pooled(scratch));
         let intention = if logits[1] > logits[0] { Intention::NonCollaborative } else { Intention::Collaborative };
         Classification { logits, intention }
     }

@@ -18,6 +18,20 @@ pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 9 };
 /// the fewest instructions). On hosts 16 columns are one 512-bit (or two 256-bit) vector.
 pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 16 };
 
+/// Columns of a tile of `rows` leftover rows (the 2 rows left of 27 by 5-row tiles, the single
+/// row of the classifier head). On the Cortex-M4F: about 20 accumulators, so that each weight
+/// load serves every row (2 × 10, 1 × 20; 2 × 12 spills registers). Measured per predictor
+/// forward against 2 × 5: 2 × 6 −9 k, 2 × 8 −20 k, 2 × 10 −25 k, 2 × 12 +220 k instructions; 1 × 20
+/// saves 7 k in the classifier head. On hosts [`TILE_COLS`].
+const fn leftover_cols(rows: usize) -> usize {
+    if cfg!(target_arch = "arm") {
+        let cols = 20usize.saturating_div(rows);
+        if cols < TILE_COLS { TILE_COLS } else { cols }
+    } else {
+        TILE_COLS
+    }
+}
+
 /// `out[r][o] = Σ_i a[r][i] · widen(b[i][o])`, summed in order of `i`.
 ///
 /// Shapes: `a` R×I (rows of activations), `b` I×O (input-major weights), `out` R×O.
@@ -31,8 +45,9 @@ pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
 }
 
 /// [`matmul`] with an explicit tiling: `TR × TC` tiles, then the remaining rows in tiles of 4, 2
-/// and 1 and the remaining columns in tiles of 8, 4, 2 and 1. Every tiling computes every output
-/// with the same sum in the same order, so all tilings give bit-identical results (tested).
+/// and 1 (each [`leftover_cols`] wide) and the remaining columns in tiles of 8, 4, 2 and 1. Every
+/// tiling computes every output with the same sum in the same order, so all tilings give
+/// bit-identical results (tested).
 #[inline]
 pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, const TR: usize, const TC: usize>(
     a: &[[f32; I]; R],
@@ -44,9 +59,9 @@ pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, 
     for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
         row_tile::<E, TR, I, O, TC>(a_tile, b, out_tile);
     }
-    let rest = rows_in_tiles::<E, 4, I, O, TC>(a_rest, b, out_rest);
-    let rest = rows_in_tiles::<E, 2, I, O, TC>(rest.0, b, rest.1);
-    rows_in_tiles::<E, 1, I, O, TC>(rest.0, b, rest.1);
+    let rest = rows_in_tiles::<E, 4, I, O, { leftover_cols(4) }>(a_rest, b, out_rest);
+    let rest = rows_in_tiles::<E, 2, I, O, { leftover_cols(2) }>(rest.0, b, rest.1);
+    rows_in_tiles::<E, 1, I, O, { leftover_cols(1) }>(rest.0, b, rest.1);
 }
 
 /// Computes as many whole tiles of `T` rows as `a` holds; returns the rows left over.

@@ -26,17 +26,28 @@ pub fn sqrt(x: f32) -> f32 {
     }
 }
 
-/// Columns normalised together: all 50 on hosts (vectorised across columns), 5 on the
-/// Cortex-M4F so that a chunk's means and inverse deviations stay in registers. Every chunking
-/// sums over `f` in the same order, so all give bit-identical results (tested).
+/// Columns whose statistics are summed together: all 50 on hosts (vectorised across columns),
+/// 5 on the Cortex-M4F so that a chunk's ten running sums stay in registers. Every chunking sums
+/// over `f` in the same order, so all give bit-identical results (tested).
 pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_IN };
 
-/// `z[f][k] = (z[f][k] + beta[f]) + alpha[f] · (u[f][k] − mean_k) / sqrt(var_k + eps)`, where
-/// `mean_k` and the biased `var_k` are taken over the features `f` of column `k` of `u`, in one
-/// pass of shifted sums (shift = the column's first value, which keeps the variance exact to
-/// f32 rounding; the parity tests bound the result against a float64 reference).
+/// Feature rows normalised together once the statistics are known: each column's mean and
+/// inverse deviation are loaded once per 3 rows (27 = 9 × 3). On the Cortex-M4F this pass
+/// costs 7.7 instructions per value instead of 12 for a column-chunked pass (measured).
+const NORM_ROWS: usize = 9;
+
+/// `1 / 27`: statistics multiply by it instead of dividing (one `vmul` instead of a 14-cycle
+/// `vdiv` on the Cortex-M4F).
+const INV_FEATURES: f32 = 1.0 / FEATURES as f32;
+
+/// `z[f][k] = (z[f][k] + beta[f]) + (u[f][k] − mean_k) · inv_std_k · alpha[f]`, where
+/// `mean_k` and the biased variance `var_k` (`inv_std_k = 1 / sqrt(var_k + eps)`) are taken over
+/// the features `f` of column `k` of `u`, in one pass of shifted sums (shift = the column's first
+/// value, which keeps the variance exact to f32 rounding; the parity tests bound the result
+/// against a float64 reference).
 ///
 /// Shapes: `z`, `u` `[FEATURES][FRAMES_IN]` (feature-major), `alpha`, `beta` `[FEATURES]`.
+#[inline(never)]
 pub fn add_layer_norm(
     z: &mut [[f32; FRAMES_IN]; FEATURES],
     u: &[[f32; FRAMES_IN]; FEATURES],
@@ -46,41 +57,60 @@ pub fn add_layer_norm(
     add_layer_norm_chunked::<NORM_CHUNK>(z, u, alpha, beta);
 }
 
-/// [`add_layer_norm`] over chunks of `C` columns (`C` must divide 50).
+/// [`add_layer_norm`] with the statistics summed over chunks of `C` columns (`C` divides 50).
 pub fn add_layer_norm_chunked<const C: usize>(
     z: &mut [[f32; FRAMES_IN]; FEATURES],
     u: &[[f32; FRAMES_IN]; FEATURES],
     alpha: &[f32; FEATURES],
     beta: &[f32; FEATURES],
 ) {
-    const N: f32 = FEATURES as f32;
-    let chunk = |row: &[f32; FRAMES_IN], k0: usize| row.get(k0..).and_then(<[f32]>::first_chunk::<C>).copied();
-    for k0 in (0..FRAMES_IN).step_by(C.max(1)) {
-        // One pass over f (in order) of d = x - shift, shift = the column's first value:
-        // mean = shift + Σd/N, var = (Σd² − (Σd)²/N)/N, stable because the shift is a sample.
-        let shift = u.first().and_then(|row| chunk(row, k0)).unwrap_or([0.0; C]);
-        let (mut sum, mut sum_sq) = ([0.0f32; C], [0.0f32; C]);
-        for row in u {
-            for (((s, q), x), &c) in sum.iter_mut().zip(&mut sum_sq).zip(chunk(row, k0).unwrap_or([0.0; C])).zip(&shift)
-            {
-                let d = x - c;
-                *s += d;
-                *q += d * d;
+    const { assert!(C > 0 && FRAMES_IN.is_multiple_of(C) && FEATURES.is_multiple_of(NORM_ROWS)) };
+    let mut mean = [0.0f32; FRAMES_IN];
+    let mut inv_std = [0.0f32; FRAMES_IN];
+    let (mean_chunks, _) = mean.as_chunks_mut::<C>();
+    let (inv_std_chunks, _) = inv_std.as_chunks_mut::<C>();
+    for (k0, (m, s)) in (0..).step_by(C).zip(mean_chunks.iter_mut().zip(inv_std_chunks)) {
+        column_statistics(u, k0, m, s);
+    }
+    let (z_tiles, _) = z.as_chunks_mut::<NORM_ROWS>();
+    let (u_tiles, _) = u.as_chunks::<NORM_ROWS>();
+    let (alpha_tiles, _) = alpha.as_chunks::<NORM_ROWS>();
+    let (beta_tiles, _) = beta.as_chunks::<NORM_ROWS>();
+    for ((z_tile, u_tile), (a, b)) in z_tiles.iter_mut().zip(u_tiles).zip(alpha_tiles.iter().zip(beta_tiles)) {
+        for (k, (&m, &s)) in mean.iter().zip(&inv_std).enumerate() {
+            for ((z_row, u_row), (&a, &b)) in z_tile.iter_mut().zip(u_tile).zip(a.iter().zip(b)) {
+                if let (Some(z), Some(&x)) = (z_row.get_mut(k), u_row.get(k)) {
+                    *z = (*z + b) + (x - m) * s * a;
+                }
             }
         }
-        let mut mean = [0.0f32; C];
-        let mut inv_std = [0.0f32; C];
-        for ((((m, v), &s), &q), &c) in mean.iter_mut().zip(&mut inv_std).zip(&sum).zip(&sum_sq).zip(&shift) {
-            *m = c + s / N;
-            *v = 1.0 / sqrt((q - s * s / N) / N + LN_EPS);
+    }
+}
+
+/// `mean[c]` and `inv_std[c]` of the columns `k0 + c` of `u`, `c < C`: one pass over `f` (in
+/// order) of `d = x − shift`, shift = the column's first value; `mean = shift + Σd/N`,
+/// `var = (Σd² − Σd · Σd/N)/N`, stable because the shift is a sample.
+#[inline(always)]
+fn column_statistics<const C: usize>(
+    u: &[[f32; FRAMES_IN]; FEATURES],
+    k0: usize,
+    mean: &mut [f32; C],
+    inv_std: &mut [f32; C],
+) {
+    let chunk = |row: &[f32; FRAMES_IN]| row.get(k0..).and_then(<[f32]>::first_chunk::<C>).copied();
+    let shift = u.first().and_then(chunk).unwrap_or([0.0; C]);
+    let (mut sum, mut sum_sq) = ([0.0f32; C], [0.0f32; C]);
+    for row in u {
+        for (((s, q), x), &c) in sum.iter_mut().zip(&mut sum_sq).zip(chunk(row).unwrap_or([0.0; C])).zip(&shift) {
+            let d = x - c;
+            *s += d;
+            *q += d * d;
         }
-        for ((z_row, u_row), (&a, &b)) in z.iter_mut().zip(u).zip(alpha.iter().zip(beta)) {
-            let Some(z_chunk) = z_row.get_mut(k0..).and_then(<[f32]>::first_chunk_mut::<C>) else { continue };
-            let x_chunk = chunk(u_row, k0).unwrap_or([0.0; C]);
-            for (((z, x), &m), &s) in z_chunk.iter_mut().zip(x_chunk).zip(&mean).zip(&inv_std) {
-                *z = (*z + b) + (x - m) * s * a;
-            }
-        }
+    }
+    for ((((m, v), &s), &q), &c) in mean.iter_mut().zip(inv_std).zip(&sum).zip(&sum_sq).zip(&shift) {
+        let mean_shifted = s * INV_FEATURES;
+        *m = c + mean_shifted;
+        *v = 1.0 / sqrt((q - s * mean_shifted) * INV_FEATURES + LN_EPS);
     }
 }
 

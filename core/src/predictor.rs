@@ -1,19 +1,17 @@
 //! The motion predictor: one forward (10 frames) and the 25-frame autoregressive rollout.
 //!
 //! ```text
-//! backbone(window, embedding[intention])  → coefficients [50][27]
-//! IDCT rows 0..10 · coefficients          → [10][27]
+//! backbone(window, embedding[intention])  → z [27][50]          (DCT domain)
+//! IDCT rows 0..10 of fc_out(z)            → [10][27]            (Backbone::motion)
 //! + window[49] (the last observed frame)  → 10 predicted frames
 //! ```
 //! The rollout runs this 3 times, each time sliding the 50-frame window by the 10 frames just
 //! predicted, with the same intention, and reports the first 25 of the 30 frames.
 
 use crate::backbone::Scratch;
-use crate::dct::IDCT_ROWS;
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
-use crate::linear::matmul;
-use crate::weights::{Backbone, PredictorWeights};
+use crate::weights::PredictorWeights;
 use crate::window::{Intention, Window};
 
 /// Working memory of a rollout: the sliding window and one forward's scratch (27 KB).
@@ -64,22 +62,6 @@ impl<E: Element> PredictorWeights<E> {
         let offset = self.embedding.get(intention.label()).unwrap_or(&[0.0; FEATURES]);
         self.backbone.forward(frames, offset, scratch);
         self.backbone.motion(frames, scratch)
-    }
-}
-
-impl<E: Element> Backbone<E> {
-    /// Turns the coefficients left in `scratch` by [`Backbone::forward`] into 10 absolute frames:
-    /// IDCT rows 0..10, plus the last frame of `frames`.
-    pub(crate) fn motion(&self, frames: &[Frame; FRAMES_IN], scratch: &Scratch) -> [Frame; FRAMES_OUT] {
-        let mut out = [[0.0; FEATURES]; FRAMES_OUT];
-        matmul(&IDCT_ROWS, &scratch.coefficients, &mut out);
-        let last = frames.last().unwrap_or(&[0.0; FEATURES]);
-        for row in &mut out {
-            for (value, &offset) in row.iter_mut().zip(last) {
-                *value += offset;
-            }
-        }
-        out
     }
 }
 

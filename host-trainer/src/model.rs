@@ -24,7 +24,7 @@ mod block;
 pub use block::block;
 
 use candle_core::{DType, Device, Result, Tensor, Var};
-use intentmotion_core::dct::{DCT, IDCT_ROWS};
+use intentmotion_core::dct::{DCT, IDCT_COLS};
 use intentmotion_core::{
     Backbone as CoreBackbone, ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Linear as CoreLinear,
     PredictorWeights,
@@ -99,7 +99,7 @@ impl Backbone {
             })
             .collect::<Result<Vec<_>>>()?;
         let dct_t = Tensor::from_slice(DCT.as_flattened(), (FRAMES_IN, FRAMES_IN), dev)?.t()?.contiguous()?;
-        let idct_t = Tensor::from_slice(IDCT_ROWS.as_flattened(), (FRAMES_OUT, FRAMES_IN), dev)?.t()?.contiguous()?;
+        let idct_t = Tensor::from_slice(IDCT_COLS.as_flattened(), (FRAMES_IN, FRAMES_OUT), dev)?;
         Ok(Self {
             fc_in: Linear::from_core(&b.fc_in, dev)?,
             blocks,
