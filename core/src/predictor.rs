@@ -14,7 +14,7 @@ use crate::element::Element;
 use crate::weights::PredictorWeights;
 use crate::window::{Intention, Window};
 
-/// Working memory of a rollout: the sliding window and one forward's scratch (27 KB).
+/// Working memory of a rollout: the sliding window and one forward's scratch (29 KB).
 #[derive(Clone, Debug)]
 pub struct RolloutScratch {
     /// The sliding window, `[50][27]`.
