@@ -15,9 +15,9 @@
 //! 28      4     CRC-32 (IEEE) of the payload, u32 LE
 //! 32      …     payload: the tensors below, in this order, little-endian, no padding
 //! ```
-//! Payload: `fc_in` matrix, `fc_in` bias[27]; (predictor with intention) embedding[2][27];
-//! 48 × (temporal matrix, alpha[27], beta[27]); `fc_out` matrix, bias[27]; (classifier)
-//! hidden1 matrix, bias[128], hidden2 matrix, bias[64], logits matrix, bias[2].
+//! Payload: `fc_in` matrix, `fc_in` `bias[27]`; (predictor with intention) `embedding[2][27]`;
+//! 48 × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
+//! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
 //! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
 //! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements. Every f32 and scale must be
 //! finite and scales non-negative.
