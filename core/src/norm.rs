@@ -32,8 +32,9 @@ pub fn sqrt(x: f32) -> f32 {
 pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_IN };
 
 /// Feature rows normalised together once the statistics are known: each column's mean and
-/// inverse deviation are loaded once per 3 rows (27 = 9 × 3). On the Cortex-M4F this pass
-/// costs 7.7 instructions per value instead of 12 for a column-chunked pass (measured).
+/// inverse deviation are loaded once per 9 rows (27 = 3 × 9). Per Cortex-M4F predictor forward
+/// (measured): 6,177,428 instructions, against 6,191,252 with 3 rows and 6,358,187 for the
+/// previous pass over chunks of 5 columns.
 const NORM_ROWS: usize = 9;
 
 /// `1 / 27`: statistics multiply by it instead of dividing (one `vmul` instead of a 14-cycle
@@ -47,6 +48,9 @@ const INV_FEATURES: f32 = 1.0 / FEATURES as f32;
 /// against a float64 reference).
 ///
 /// Shapes: `z`, `u` `[FEATURES][FRAMES_IN]` (feature-major), `alpha`, `beta` `[FEATURES]`.
+///
+/// Never inlined: inlined into the block loop it costs 87 k more instructions per Cortex-M4F
+/// forward (measured), and the host calls it once per block.
 #[inline(never)]
 pub fn add_layer_norm(
     z: &mut [[f32; FRAMES_IN]; FEATURES],
