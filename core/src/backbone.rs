@@ -3,9 +3,11 @@
 //!
 //! ```text
 //! window      [50 frames][27]        oldest first
-//! DCT · window            [50 coeffs][27]      frame_major
+//! DCT · window            [50 coeffs][27]      frame_major     (folded DCT: spare holds the folded window;
+//!                                                               rows in the order of dct::coefficient_of_row)
 //! fc_in (each row)        [50][27]             spare
-//! transpose + offset      [27][50]             feature_major   (offset: intention embedding or 0)
+//! transpose + offset      [27][50]             feature_major   (columns in coefficient order; offset:
+//!                                                               intention embedding or 0)
 //! 48 × z += LN(temporal z)  [27][50] → [27][50]  temporal holds temporal(z)
 //! ```
 //!
@@ -24,7 +26,7 @@
 //! multiply-adds per forward. Only the rounding differs from the reference order (the parity
 //! tests bound it against the float64 reference).
 
-use crate::dct::{DCT, IDCT_COLS, IDCT_ROW_SUMS};
+use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS, coefficient_of_row, dct};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::linear::matmul;
@@ -34,9 +36,9 @@ use crate::weights::Backbone;
 /// Caller-owned working memory of one forward pass (23.8 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
 pub struct Scratch {
-    /// `[50][27]`: DCT of the window, later the blocks' output transposed back.
+    /// `[50][27]`: DCT of the window.
     frame_major: [[f32; FEATURES]; FRAMES_IN],
-    /// `[50][27]`: fc_in's output.
+    /// `[50][27]`: the folded window, then fc_in's output.
     spare: [[f32; FEATURES]; FRAMES_IN],
     /// `[27][50]`: the residual stream `z` of the blocks.
     feature_major: [[f32; FRAMES_IN]; FEATURES],
@@ -74,9 +76,9 @@ impl<E: Element> Backbone<E> {
     /// [`Backbone::pooled`].
     pub(crate) fn forward(&self, window: &[Frame; FRAMES_IN], offset: &[f32; FEATURES], scratch: &mut Scratch) {
         let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
-        matmul(&DCT, window, frame_major);
+        dct(window, spare, frame_major);
         self.fc_in.apply(frame_major, spare);
-        transpose(spare, feature_major);
+        transpose(spare, feature_major, coefficient_of_row);
         for (row, &o) in feature_major.iter_mut().zip(offset) {
             for z in row.iter_mut() {
                 *z += o;
@@ -93,7 +95,7 @@ impl<E: Element> Backbone<E> {
     pub(crate) fn motion(&self, frames: &[Frame; FRAMES_IN], scratch: &mut Scratch) -> [Frame; FRAMES_OUT] {
         let Scratch { feature_major, idct_features, idct_frames, .. } = scratch;
         matmul(feature_major, &IDCT_COLS, idct_features);
-        transpose(idct_features, idct_frames);
+        transpose(idct_features, idct_frames, |row| row);
         let mut out = [[0.0; FEATURES]; FRAMES_OUT];
         self.fc_out.matrix.apply(idct_frames, &mut out);
         let last = frames.last().unwrap_or(&[0.0; FEATURES]);
@@ -119,11 +121,16 @@ impl<E: Element> Backbone<E> {
     }
 }
 
-/// `dst[c][r] = src[r][c]`.
-fn transpose<const R: usize, const C: usize>(src: &[[f32; C]; R], dst: &mut [[f32; R]; C]) {
+/// `dst[c][column_of(r)] = src[r][c]`.
+fn transpose<const R: usize, const C: usize>(
+    src: &[[f32; C]; R],
+    dst: &mut [[f32; R]; C],
+    column_of: impl Fn(usize) -> usize,
+) {
     for (r, src_row) in src.iter().enumerate() {
+        let column = column_of(r);
         for (dst_row, &x) in dst.iter_mut().zip(src_row) {
-            if let Some(d) = dst_row.get_mut(r) {
+            if let Some(d) = dst_row.get_mut(column) {
                 *d = x;
             }
         }

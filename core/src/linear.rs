@@ -18,6 +18,16 @@ pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 9 };
 /// the fewest instructions). On hosts 16 columns are one 512-bit (or two 256-bit) vector.
 pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 16 };
 
+/// Inputs per iteration of a tile's loop (after its first two): the loop body is unrolled this
+/// often, so its counter and pointer updates are paid once per `INPUT_STEPS` inputs. Per
+/// Cortex-M4F predictor forward, measured against LLVM's own unrolling by 2 (6,177,428
+/// instructions): 2 → 6,167,989, 3 → 6,083,555, **4 → 6,065,186**, 5 → 6,771,074 (48 is not a
+/// multiple), 6 → 6,357,932, 8 → 6,297,134, 16 → 6,205,144 (past 4, weight rows lie beyond
+/// `vldr`'s ±1020-byte offset and need extra address registers). With 4 the temporal layers'
+/// loop is 40 loads + 100 `vmla` + 5 loop instructions per 100 multiply-adds. On x86 hosts 4
+/// costs about 1.3× (149 against 112 µs per forward in one bench run), so hosts keep 1.
+const INPUT_STEPS: usize = if cfg!(target_arch = "arm") { 4 } else { 1 };
+
 /// Columns of a tile of `rows` leftover rows (the 2 rows left of 27 by 5-row tiles, the single
 /// row of the classifier head). On the Cortex-M4F: about 20 accumulators, so that each weight
 /// load serves every row (2 × 10, 1 × 20; 2 × 12 spills registers). Measured per predictor
@@ -115,10 +125,10 @@ fn cols_in_tile<E: Element, const T: usize, const I: usize, const O: usize, cons
 /// The register tile: `out[t][c0 + c] = Σ_i a[t][i] · b[i][c0 + c]` for `t < T`, `c < C`.
 ///
 /// The sum starts from the `i = 0` product itself (`0.0 + p` differs from `p` only in turning a
-/// `-0.0` into `+0.0`), which saves initialising the accumulators; `i = 1` is taken before the
-/// loop too, so that the loop runs an even number of times for the even `I` of the model (LLVM
-/// unrolls it by 2, and an odd count costs an exit test inside: 6.29 M instead of 6.54 M
-/// instructions per forward on the Cortex-M4F, measured).
+/// `-0.0` into `+0.0`), which saves initialising the accumulators. `i = 1` is taken before the
+/// loop too, so that the 48 inputs left of the temporal layers' 50 are 12 whole steps of
+/// [`INPUT_STEPS`] (taking only `i = 0` first and one leftover input last is 20 k instructions
+/// more per Cortex-M4F forward, measured). Every input is still added in order of `i`.
 #[inline(always)]
 fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize>(
     a: &[[f32; I]; T],
@@ -127,15 +137,24 @@ fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usi
     out: &mut [[f32; O]; T],
 ) {
     let mut acc = [[0.0f32; C]; T];
-    let mut rows = b.iter().enumerate();
+    let (first_two, rest) = b.split_at(I.min(2));
+    let mut rows = first_two.iter().enumerate();
     if let Some((i, b_row)) = rows.next() {
         accumulate::<E, T, I, O, C, true>(&mut acc, a, i, b_row, c0);
     }
-    if let Some((i, b_row)) = rows.next() {
-        accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
-    }
     for (i, b_row) in rows {
         accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
+    }
+    let (steps, leftover) = rest.as_chunks::<INPUT_STEPS>();
+    for (step, b_rows) in steps.iter().enumerate() {
+        let i0 = step.wrapping_mul(INPUT_STEPS).wrapping_add(2);
+        for (k, b_row) in b_rows.iter().enumerate() {
+            accumulate::<E, T, I, O, C, false>(&mut acc, a, i0.wrapping_add(k), b_row, c0);
+        }
+    }
+    let i0 = I.wrapping_sub(leftover.len());
+    for (k, b_row) in leftover.iter().enumerate() {
+        accumulate::<E, T, I, O, C, false>(&mut acc, a, i0.wrapping_add(k), b_row, c0);
     }
     for (out_row, acc_row) in out.iter_mut().zip(&acc) {
         if let Some(dst) = out_row.get_mut(c0..).and_then(<[f32]>::first_chunk_mut::<C>) {

@@ -32,10 +32,17 @@ pub fn sqrt(x: f32) -> f32 {
 pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_IN };
 
 /// Feature rows normalised together once the statistics are known: each column's mean and
-/// inverse deviation are loaded once per 9 rows (27 = 3 × 9). Per Cortex-M4F predictor forward
-/// (measured): 6,177,428 instructions, against 6,191,252 with 3 rows and 6,358,187 for the
-/// previous pass over chunks of 5 columns.
-const NORM_ROWS: usize = 9;
+/// inverse deviation are loaded once per 3 rows, each row's `alpha` and `beta` once per
+/// [`NORM_COLUMNS`] columns.
+const NORM_ROWS: usize = 3;
+
+/// Columns normalised together (see [`NORM_ROWS`]). Per Cortex-M4F predictor forward, measured
+/// as rows × columns: 9 × 1 (the earlier layout) 6,018,410 instructions, 9 × 2 5,993,306,
+/// 9 × 10 5,997,002, 3 × 2 6,000,602, 3 × 5 5,986,730, **3 × 10 5,971,658**, 3 × 25 6,135,770,
+/// 1 × 10 6,095,594. A 3 × 10 tile's 30 values lie within `vldr`'s ±1020-byte offsets of one
+/// address, where 9 rows (1,600 bytes) need extra address registers. On hosts a row's 50
+/// columns are vectorised: 112 µs per forward with 3 × 50, 155 µs with 3 × 10 (one bench run).
+const NORM_COLUMNS: usize = if cfg!(target_arch = "arm") { 10 } else { FRAMES_IN };
 
 /// `1 / 27`: statistics multiply by it instead of dividing (one `vmul` instead of a 14-cycle
 /// `vdiv` on the Cortex-M4F).
@@ -68,7 +75,14 @@ pub fn add_layer_norm_chunked<const C: usize>(
     alpha: &[f32; FEATURES],
     beta: &[f32; FEATURES],
 ) {
-    const { assert!(C > 0 && FRAMES_IN.is_multiple_of(C) && FEATURES.is_multiple_of(NORM_ROWS)) };
+    const {
+        assert!(
+            C > 0
+                && FRAMES_IN.is_multiple_of(C)
+                && FEATURES.is_multiple_of(NORM_ROWS)
+                && FRAMES_IN.is_multiple_of(NORM_COLUMNS)
+        )
+    };
     let mut mean = [0.0f32; FRAMES_IN];
     let mut inv_std = [0.0f32; FRAMES_IN];
     let (mean_chunks, _) = mean.as_chunks_mut::<C>();
@@ -80,10 +94,15 @@ pub fn add_layer_norm_chunked<const C: usize>(
     let (u_tiles, _) = u.as_chunks::<NORM_ROWS>();
     let (alpha_tiles, _) = alpha.as_chunks::<NORM_ROWS>();
     let (beta_tiles, _) = beta.as_chunks::<NORM_ROWS>();
+    let (mean_steps, _) = mean.as_chunks::<NORM_COLUMNS>();
+    let (inv_std_steps, _) = inv_std.as_chunks::<NORM_COLUMNS>();
     for ((z_tile, u_tile), (a, b)) in z_tiles.iter_mut().zip(u_tiles).zip(alpha_tiles.iter().zip(beta_tiles)) {
-        for (k, (&m, &s)) in mean.iter().zip(&inv_std).enumerate() {
+        for (k0, (m, s)) in (0..).step_by(NORM_COLUMNS).zip(mean_steps.iter().zip(inv_std_steps)) {
             for ((z_row, u_row), (&a, &b)) in z_tile.iter_mut().zip(u_tile).zip(a.iter().zip(b)) {
-                if let (Some(z), Some(&x)) = (z_row.get_mut(k), u_row.get(k)) {
+                let z_columns = z_row.get_mut(k0..).and_then(<[f32]>::first_chunk_mut::<NORM_COLUMNS>);
+                let u_columns = u_row.get(k0..).and_then(<[f32]>::first_chunk::<NORM_COLUMNS>);
+                let (Some(z_columns), Some(u_columns)) = (z_columns, u_columns) else { continue };
+                for (((z, &x), &m), &s) in z_columns.iter_mut().zip(u_columns).zip(m).zip(s) {
                     *z = (*z + b) + (x - m) * s * a;
                 }
             }
