@@ -10,10 +10,11 @@ use crate::dims::{FEATURES, FRAMES_IN};
 pub const LN_EPS: f32 = 1e-5;
 
 /// The correctly rounded IEEE 754 square root: `f32::sqrt` (one `vsqrtss`) when `std` is linked,
-/// `libm::sqrtf` otherwise (software on the Cortex-M4F). Being exact, the two agree bit for bit
-/// (tested), so this choice cannot break host/MCU identity. It matters for speed on x86: libm's
-/// legacy-SSE `sqrtss` inside the AVX-vectorised LayerNorm pays an AVX→SSE transition per call,
-/// which made the LayerNorm 26× slower (6.4 µs instead of 0.24 µs per block, measured).
+/// [`correctly_rounded_sqrt`] otherwise (software on the Cortex-M4F: `vsqrt.f32` needs `unsafe`
+/// inline assembly). Being exact, the two agree bit for bit (tested), so this choice cannot break
+/// host/MCU identity. On x86 the hardware instruction also matters for speed: a software root
+/// inside the AVX-vectorised LayerNorm made it 26× slower (libm's legacy-SSE `sqrtss` paid an
+/// AVX→SSE transition per call: 6.4 µs instead of 0.24 µs per block, measured).
 #[inline(always)]
 pub fn sqrt(x: f32) -> f32 {
     #[cfg(feature = "std")]
@@ -22,7 +23,53 @@ pub fn sqrt(x: f32) -> f32 {
     }
     #[cfg(not(feature = "std"))]
     {
-        libm::sqrtf(x)
+        correctly_rounded_sqrt(x)
+    }
+}
+
+/// `√x` rounded to nearest, exactly as IEEE 754 `squareRoot` (so equal to `f32::sqrt` on every
+/// input: tested exhaustively on the normal floats). Inlined into the LayerNorm it saves 32 k
+/// instructions per Cortex-M4F forward against `libm::sqrtf` (2,400 roots, measured).
+///
+/// 1. An estimate `y`: the exponent-halving bit trick (≈ 4 % off), then three Heron steps
+///    `s ← (s + x/s)/2` in f32 (≈ 6e-4, 2e-7, then within f32 rounding).
+/// 2. The exact check, in integers: with `q` the 24-bit significand of `y`, `y` is the nearest
+///    float iff `(q − ½)² < N < (q + ½)²`, where `N = x / ulp(y)²` is an integer (`x`'s
+///    significand shifted by `e_x − 2 e_y + 23`); that is `d = N − q²` in `[1 − q, q]` (no
+///    square root of a float lies half-way between two floats). `d` is small, so 32-bit
+///    wrapping arithmetic computes it exactly. Outside that range `y` moves one float up or
+///    down (its bit pattern ± 1, which crosses binades correctly); below a power of two the
+///    next float is half an ulp away, so there the lower bound is `1 − q/2`.
+///
+/// Scaling `x` by 4 scales every step by exactly 2 (bit trick, Heron steps and shift alike), so
+/// the result depends only on `x`'s significand and exponent parity: the test over all 2^24 such
+/// pairs covers every normal input. Zero, subnormals, negatives, infinities and NaN go to
+/// `libm::sqrtf`.
+#[inline(always)]
+pub fn correctly_rounded_sqrt(x: f32) -> f32 {
+    const SIGNIFICAND_MASK: u32 = (1 << 23) - 1;
+    let bits = x.to_bits();
+    // Positive normal floats: bit patterns 0x0080_0000..0x7F80_0000.
+    if bits.wrapping_sub(0x0080_0000) >= 0x7F00_0000 {
+        return libm::sqrtf(x);
+    }
+    let mut s = f32::from_bits((bits >> 1).wrapping_add(0x1FBB_4F2E));
+    for _ in 0..3 {
+        s = 0.5 * (s + x / s);
+    }
+    let y = s.to_bits();
+    let q = (y & SIGNIFICAND_MASK) | (SIGNIFICAND_MASK + 1);
+    let shift = (bits >> 23).wrapping_sub((y >> 23).wrapping_mul(2)).wrapping_add(23 + 127);
+    let n = ((bits & SIGNIFICAND_MASK) | (SIGNIFICAND_MASK + 1)).wrapping_shl(shift);
+    let d = n.wrapping_sub(q.wrapping_mul(q)) as i32;
+    // The float below a power of two is half an ulp away, so the midpoint below is a quarter ulp.
+    let down = q >> u32::from(q == SIGNIFICAND_MASK + 1);
+    if d > q as i32 {
+        f32::from_bits(y.wrapping_add(1))
+    } else if d < 1i32.wrapping_sub(down as i32) {
+        f32::from_bits(y.wrapping_sub(1))
+    } else {
+        s
     }
 }
 
@@ -166,6 +213,27 @@ mod tests {
         for bits in (0..0x7F80_0000u32).step_by(251).chain([0, 1, 0x0080_0000, 0x3F80_0000, 0x4080_0000, 0x7F7F_FFFF]) {
             let x = f32::from_bits(bits);
             assert_eq!(x.sqrt().to_bits(), libm::sqrtf(x).to_bits(), "sqrt({x:e})");
+        }
+    }
+
+    /// `correctly_rounded_sqrt` equals `f32::sqrt` on every significand with both exponent
+    /// parities (2^24 inputs: it depends on nothing else), on every 97th bit pattern of all
+    /// floats (signs, exponents, subnormals, infinities, NaNs), and at the edges.
+    #[test]
+    fn correctly_rounded_sqrt_is_exact() {
+        let same = |x: f32| {
+            let (want, got) = (x.sqrt(), correctly_rounded_sqrt(x));
+            want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan())
+        };
+        for significand in 0..1u32 << 23 {
+            for exponent_field in [126u32, 127] {
+                let x = f32::from_bits(exponent_field << 23 | significand);
+                assert!(same(x), "sqrt({x:e}) = {:e}, not {:e}", correctly_rounded_sqrt(x), x.sqrt());
+            }
+        }
+        let edges = [0.0, -0.0, 1.0, 4.0, f32::MIN_POSITIVE, f32::MAX, f32::INFINITY, -1.0, f32::NAN, 1e-5, 2.0];
+        for x in (0..=u32::MAX).step_by(97).map(f32::from_bits).chain(edges) {
+            assert!(same(x), "sqrt({x:e}) = {:e}, not {:e}", correctly_rounded_sqrt(x), x.sqrt());
         }
     }
 
