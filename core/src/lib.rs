@@ -10,9 +10,9 @@
 //! |---|---|---|
 //! | [`dims`] | the fixed sizes | 50 frames in, 10 out, 27 features, 48 blocks |
 //! | [`window`] | validated input ([`Window`]) and [`Intention`] | `[50][27]` metres |
-//! | [`dct`] | DCT-II over time and the 10 used IDCT rows | `[50][50]`, `[50][10]` |
+//! | [`dct`] | DCT-II over time (folded: even and odd halves) and the 10 used IDCT rows | `[25][25]` × 2, `[50][10]` |
 //! | [`linear`] | the single matrix-product kernel, [`Matrix`], [`Linear`] | `[R][IN]·[IN][OUT]` |
-//! | [`norm`] | LayerNorm over features + residual add | `[27][50]` |
+//! | [`norm`] | LayerNorm over features + residual add, correctly rounded square root | `[27][50]` |
 //! | [`element`] | weight storage: `f32` or `i8` + per-channel scale | |
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
 //! | [`backbone`] | DCT → fc_in → 48 blocks → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
