@@ -6,8 +6,8 @@
 //! DCT · window            [50 coeffs][27]      frame_major     (folded DCT: spare holds the folded window;
 //!                                                               rows in the order of dct::coefficient_of_row)
 //! fc_in (each row)        [50][27]             spare
-//! transpose + offset      [27][50]             feature_major   (columns in coefficient order; offset:
-//!                                                               intention embedding or 0)
+//! transpose + offset      [27][50]             feature_major   (columns back in the natural order 0..50;
+//!                                                               offset: intention embedding or 0)
 //! 48 × z += LN(temporal z)  [27][50] → [27][50]  temporal holds temporal(z)
 //! ```
 //!
@@ -26,7 +26,7 @@
 //! multiply-adds per forward. Only the rounding differs from the reference order (the parity
 //! tests bound it against the float64 reference).
 
-use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS, coefficient_of_row, dct};
+use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS, coefficient_of_row, folded_dct};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::linear::matmul;
@@ -36,7 +36,7 @@ use crate::weights::Backbone;
 /// Caller-owned working memory of one forward pass (23.8 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
 pub struct Scratch {
-    /// `[50][27]`: DCT of the window.
+    /// `[50][27]`: DCT of the window, rows in the order of [`coefficient_of_row`].
     frame_major: [[f32; FEATURES]; FRAMES_IN],
     /// `[50][27]`: the folded window, then fc_in's output.
     spare: [[f32; FEATURES]; FRAMES_IN],
@@ -76,7 +76,7 @@ impl<E: Element> Backbone<E> {
     /// [`Backbone::pooled`].
     pub(crate) fn forward(&self, window: &[Frame; FRAMES_IN], offset: &[f32; FEATURES], scratch: &mut Scratch) {
         let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
-        dct(window, spare, frame_major);
+        folded_dct(window, spare, frame_major);
         self.fc_in.apply(frame_major, spare);
         transpose(spare, feature_major, coefficient_of_row);
         for (row, &o) in feature_major.iter_mut().zip(offset) {

@@ -1,7 +1,7 @@
 //! The discrete cosine transform over time: the model works on 50 DCT coefficients, not 50 frames.
 //!
 //! Forward: each DCT row is symmetric or antisymmetric about the middle of the window,
-//! `DCT[k][49 − n] = (−1)^k DCT[k][n]`, so [`dct`] folds the window in half first and takes the
+//! `DCT[k][49 − n] = (−1)^k DCT[k][n]`, so [`folded_dct`] folds the window in half first and takes the
 //! even and the odd coefficients from 25 folded frames each ([`DCT_EVEN`], [`DCT_ODD`]): half the
 //! multiply-adds of `DCT · window` (33,750 instead of 67,500).
 //!
@@ -15,20 +15,24 @@ use crate::linear::matmul;
 include!(concat!(env!("OUT_DIR"), "/dct_table.rs"));
 
 /// Folded frames: the DCT pairs frame `n` with frame `FRAMES_IN − 1 − n`.
-pub const HALF: usize = FRAMES_IN / 2;
+pub const FOLDED_FRAMES: usize = FRAMES_IN / 2;
 
 /// The even DCT rows on the folded frames: `DCT_EVEN[j][n] = DCT[2j][n]`, `n < 25`.
 /// Shape `[25 coefficients][25 folded frames]`.
-pub static DCT_EVEN: [[f32; HALF]; HALF] = dct_half(0);
+pub static DCT_EVEN: [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] = dct_half(0);
 
 /// The odd DCT rows on the folded frames: `DCT_ODD[j][n] = DCT[2j + 1][n]`, `n < 25`.
 /// Shape `[25 coefficients][25 folded frames]`.
-pub static DCT_ODD: [[f32; HALF]; HALF] = dct_half(1);
+pub static DCT_ODD: [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] = dct_half(1);
 
-/// The DCT coefficient held by row `row` of [`dct`]'s output: rows `0..25` hold the even
+/// The DCT coefficient held by row `row` of [`folded_dct`]'s output: rows `0..25` hold the even
 /// coefficients `0, 2, …, 48`, rows `25..50` the odd ones `1, 3, …, 49`.
 pub const fn coefficient_of_row(row: usize) -> usize {
-    if row < HALF { row.saturating_mul(2) } else { row.saturating_sub(HALF).saturating_mul(2).saturating_add(1) }
+    if row < FOLDED_FRAMES {
+        row.saturating_mul(2)
+    } else {
+        row.saturating_sub(FOLDED_FRAMES).saturating_mul(2).saturating_add(1)
+    }
 }
 
 /// `DCT · window` over time, each of the `F` columns on its own, with the coefficients in the row
@@ -41,21 +45,21 @@ pub const fn coefficient_of_row(row: usize) -> usize {
 /// out      DCT_EVEN · sums         [25][F]   coefficients 0, 2, …, 48
 ///          DCT_ODD · differences   [25][F]   coefficients 1, 3, …, 49
 /// ```
-pub fn dct<const F: usize>(
+pub fn folded_dct<const F: usize>(
     window: &[[f32; F]; FRAMES_IN],
     folded: &mut [[f32; F]; FRAMES_IN],
     out: &mut [[f32; F]; FRAMES_IN],
 ) {
-    let (early, late) = window.split_at(HALF);
-    let (sums, differences) = folded.split_at_mut(HALF);
+    let (early, late) = window.split_at(FOLDED_FRAMES);
+    let (sums, differences) = folded.split_at_mut(FOLDED_FRAMES);
     for (((sum, difference), x), y) in sums.iter_mut().zip(differences.iter_mut()).zip(early).zip(late.iter().rev()) {
         for (((s, d), &x), &y) in sum.iter_mut().zip(difference.iter_mut()).zip(x).zip(y) {
             *s = x + y;
             *d = x - y;
         }
     }
-    let (folded_halves, _) = folded.as_chunks::<HALF>();
-    let (out_halves, _) = out.as_chunks_mut::<HALF>();
+    let (folded_halves, _) = folded.as_chunks::<FOLDED_FRAMES>();
+    let (out_halves, _) = out.as_chunks_mut::<FOLDED_FRAMES>();
     for ((table, half), out_half) in [&DCT_EVEN, &DCT_ODD].into_iter().zip(folded_halves).zip(out_halves) {
         matmul(table, half, out_half);
     }
@@ -74,12 +78,12 @@ pub static IDCT_ROW_SUMS: [f32; FRAMES_OUT] = idct_row_sums();
     clippy::arithmetic_side_effects,
     reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
 )]
-const fn dct_half(parity: usize) -> [[f32; HALF]; HALF] {
-    let mut half = [[0.0; HALF]; HALF];
+const fn dct_half(parity: usize) -> [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] {
+    let mut half = [[0.0; FOLDED_FRAMES]; FOLDED_FRAMES];
     let mut j = 0;
-    while j < HALF {
+    while j < FOLDED_FRAMES {
         let mut n = 0;
-        while n < HALF {
+        while n < FOLDED_FRAMES {
             half[j][n] = DCT[2 * j + parity][n];
             n += 1;
         }
@@ -152,7 +156,7 @@ mod tests {
     fn dct_rows_are_even_or_odd_about_the_middle() {
         for k in 0..FRAMES_IN {
             let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-            for n in 0..HALF {
+            for n in 0..FOLDED_FRAMES {
                 let (x, y) = (DCT[k][n], sign * DCT[k][FRAMES_IN - 1 - n]);
                 assert!((x - y).abs() <= 2.0 * f32::EPSILON * DCT[0][0], "row {k}, frame {n}: {x} vs {y}");
             }
@@ -166,7 +170,7 @@ mod tests {
         let window: [[f32; 3]; FRAMES_IN] =
             core::array::from_fn(|n| core::array::from_fn(|c| ((n * 7 + c * 13) % 17) as f32 * 0.21 - 1.5));
         let (mut folded, mut out) = ([[0.0; 3]; FRAMES_IN], [[0.0; 3]; FRAMES_IN]);
-        dct(&window, &mut folded, &mut out);
+        folded_dct(&window, &mut folded, &mut out);
         let mut rows_seen = [false; FRAMES_IN];
         for (row, out_row) in out.iter().enumerate() {
             let k = coefficient_of_row(row);

@@ -22,10 +22,10 @@ pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 16 };
 /// often, so its counter and pointer updates are paid once per `INPUT_STEPS` inputs. Per
 /// Cortex-M4F predictor forward, measured against LLVM's own unrolling by 2 (6,177,428
 /// instructions): 2 → 6,167,989, 3 → 6,083,555, **4 → 6,065,186**, 5 → 6,771,074 (48 is not a
-/// multiple), 6 → 6,357,932, 8 → 6,297,134, 16 → 6,205,144 (past 4, weight rows lie beyond
-/// `vldr`'s ±1020-byte offset and need extra address registers). With 4 the temporal layers'
-/// loop is 40 loads + 100 `vmla` + 5 loop instructions per 100 multiply-adds. On x86 hosts 4
-/// costs about 1.3× (149 against 112 µs per forward in one bench run), so hosts keep 1.
+/// multiple), 6 → 6,357,932, 8 → 6,297,134, 12 → 6,223,604, 16 → 6,205,144 (the longer bodies
+/// need more address registers and spill). With 4 the temporal layers' loop is 40 loads +
+/// 100 `vmla` + 5 loop instructions per 100 multiply-adds. On x86 hosts 4 costs about 1.3×
+/// (149 against 112 µs per forward in one bench run), so hosts keep 1.
 const INPUT_STEPS: usize = if cfg!(target_arch = "arm") { 4 } else { 1 };
 
 /// Columns of a tile of `rows` leftover rows (the 2 rows left of 27 by 5-row tiles, the single
@@ -51,15 +51,23 @@ pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
     b: &[[E; O]; I],
     out: &mut [[f32; O]; R],
 ) {
-    matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS>(a, b, out);
+    matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS, INPUT_STEPS>(a, b, out);
 }
 
-/// [`matmul`] with an explicit tiling: `TR × TC` tiles, then the remaining rows in tiles of 4, 2
+/// [`matmul`] with an explicit tiling and `STEPS` inputs per loop iteration: `TR × TC` tiles, then the remaining rows in tiles of 4, 2
 /// and 1 (wider on the Cortex-M4F, see `leftover_cols`) and the remaining columns in tiles of 8,
 /// 4, 2 and 1. Every tiling computes every output with the same sum in the same order, so all
 /// tilings give bit-identical results (tested).
 #[inline]
-pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, const TR: usize, const TC: usize>(
+pub fn matmul_tiled<
+    E: Element,
+    const R: usize,
+    const I: usize,
+    const O: usize,
+    const TR: usize,
+    const TC: usize,
+    const STEPS: usize,
+>(
     a: &[[f32; I]; R],
     b: &[[E; O]; I],
     out: &mut [[f32; O]; R],
@@ -67,16 +75,25 @@ pub fn matmul_tiled<E: Element, const R: usize, const I: usize, const O: usize, 
     let (a_tiles, a_rest) = a.as_chunks::<TR>();
     let (out_tiles, out_rest) = out.as_chunks_mut::<TR>();
     for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
-        row_tile::<E, TR, I, O, TC>(a_tile, b, out_tile);
+        row_tile::<E, TR, I, O, TC, STEPS>(a_tile, b, out_tile);
     }
-    let rest = rows_in_tiles::<E, 4, I, O, { leftover_cols(4) }>(a_rest, b, out_rest);
-    let rest = rows_in_tiles::<E, 2, I, O, { leftover_cols(2) }>(rest.0, b, rest.1);
-    rows_in_tiles::<E, 1, I, O, { leftover_cols(1) }>(rest.0, b, rest.1);
+    let rest = rows_in_tiles::<E, 4, I, O, { leftover_cols(4) }, STEPS>(a_rest, b, out_rest);
+    let rest = rows_in_tiles::<E, 2, I, O, { leftover_cols(2) }, STEPS>(rest.0, b, rest.1);
+    rows_in_tiles::<E, 1, I, O, { leftover_cols(1) }, STEPS>(rest.0, b, rest.1);
 }
 
 /// Computes as many whole tiles of `T` rows as `a` holds; returns the rows left over.
 #[inline(always)]
-fn rows_in_tiles<'a, 'o, E: Element, const T: usize, const I: usize, const O: usize, const TC: usize>(
+fn rows_in_tiles<
+    'a,
+    'o,
+    E: Element,
+    const T: usize,
+    const I: usize,
+    const O: usize,
+    const TC: usize,
+    const STEPS: usize,
+>(
     a: &'a [[f32; I]],
     b: &[[E; O]; I],
     out: &'o mut [[f32; O]],
@@ -84,32 +101,40 @@ fn rows_in_tiles<'a, 'o, E: Element, const T: usize, const I: usize, const O: us
     let (a_tiles, a_rest) = a.as_chunks::<T>();
     let (out_tiles, out_rest) = out.as_chunks_mut::<T>();
     for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
-        row_tile::<E, T, I, O, TC>(a_tile, b, out_tile);
+        row_tile::<E, T, I, O, TC, STEPS>(a_tile, b, out_tile);
     }
     (a_rest, out_rest)
 }
 
 /// `T` output rows: columns `TC` at a time, then the rest in tiles of 8, 4, 2 and 1.
 #[inline(always)]
-fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize>(
+fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize, const STEPS: usize>(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
     out: &mut [[f32; O]; T],
 ) {
     let full = O.checked_div(TC).unwrap_or(0);
     for j in 0..full {
-        tile::<E, T, I, O, TC>(a, b, j.saturating_mul(TC), out);
+        tile::<E, T, I, O, TC, STEPS>(a, b, j.saturating_mul(TC), out);
     }
-    let c0 = cols_in_tile::<E, T, I, O, TC, 8>(a, b, full.saturating_mul(TC), out);
-    let c0 = cols_in_tile::<E, T, I, O, TC, 4>(a, b, c0, out);
-    let c0 = cols_in_tile::<E, T, I, O, TC, 2>(a, b, c0, out);
-    cols_in_tile::<E, T, I, O, TC, 1>(a, b, c0, out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 8, STEPS>(a, b, full.saturating_mul(TC), out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 4, STEPS>(a, b, c0, out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 2, STEPS>(a, b, c0, out);
+    cols_in_tile::<E, T, I, O, TC, 1, STEPS>(a, b, c0, out);
 }
 
 /// One tile of `C` columns from `c0` if `C < TC` and that many columns remain; returns the next
 /// column.
 #[inline(always)]
-fn cols_in_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize, const C: usize>(
+fn cols_in_tile<
+    E: Element,
+    const T: usize,
+    const I: usize,
+    const O: usize,
+    const TC: usize,
+    const C: usize,
+    const STEPS: usize,
+>(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
     c0: usize,
@@ -118,7 +143,7 @@ fn cols_in_tile<E: Element, const T: usize, const I: usize, const O: usize, cons
     if C >= TC || O.saturating_sub(c0) < C {
         return c0;
     }
-    tile::<E, T, I, O, C>(a, b, c0, out);
+    tile::<E, T, I, O, C, STEPS>(a, b, c0, out);
     c0.saturating_add(C)
 }
 
@@ -130,7 +155,7 @@ fn cols_in_tile<E: Element, const T: usize, const I: usize, const O: usize, cons
 /// [`INPUT_STEPS`] (taking only `i = 0` first and one leftover input last is 20 k instructions
 /// more per Cortex-M4F forward, measured). Every input is still added in order of `i`.
 #[inline(always)]
-fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize>(
+fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize, const STEPS: usize>(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
     c0: usize,
@@ -143,11 +168,12 @@ fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usi
         accumulate::<E, T, I, O, C, true>(&mut acc, a, i, b_row, c0);
     }
     for (i, b_row) in rows {
+        // the second input (`for`, not `if let`: 2.7 k fewer Cortex-M4F instructions, measured)
         accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
     }
-    let (steps, leftover) = rest.as_chunks::<INPUT_STEPS>();
+    let (steps, leftover) = rest.as_chunks::<STEPS>();
     for (step, b_rows) in steps.iter().enumerate() {
-        let i0 = step.wrapping_mul(INPUT_STEPS).wrapping_add(2);
+        let i0 = step.wrapping_mul(STEPS).wrapping_add(2);
         for (k, b_row) in b_rows.iter().enumerate() {
             accumulate::<E, T, I, O, C, false>(&mut acc, a, i0.wrapping_add(k), b_row, c0);
         }
@@ -269,17 +295,17 @@ mod tests {
             }
             let bits = |m: &[[f32; O]; R]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
             let mut host = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 9, 16>(&a, &b, &mut host);
+            matmul_tiled::<f32, R, I, O, 9, 16, 1>(&a, &b, &mut host);
             let mut mcu = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 5, 5>(&a, &b, &mut mcu);
+            matmul_tiled::<f32, R, I, O, 5, 5, 4>(&a, &b, &mut mcu);
             let mut odd = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 3, 7>(&a, &b, &mut odd);
+            matmul_tiled::<f32, R, I, O, 3, 7, 3>(&a, &b, &mut odd);
             assert_eq!(bits(&host), bits(&reference), "host tiling {R}x{I}x{O}");
             assert_eq!(bits(&mcu), bits(&reference), "MCU tiling {R}x{I}x{O}");
-            assert_eq!(bits(&odd), bits(&reference), "3x7 tiling {R}x{I}x{O}");
+            assert_eq!(bits(&odd), bits(&reference), "3x7 tiling, 3 steps {R}x{I}x{O}");
         }
         check::<27, 50, 50>(); // temporal layers
-        check::<50, 50, 27>(); // DCT
+        check::<25, 25, 27>(); // folded DCT halves
         check::<50, 27, 27>(); // fc_in, fc_out
         check::<10, 50, 27>(); // IDCT rows
         check::<1, 27, 128>(); // head

@@ -31,45 +31,49 @@ pub fn sqrt(x: f32) -> f32 {
 /// input: tested exhaustively on the normal floats). Inlined into the LayerNorm it saves 32 k
 /// instructions per Cortex-M4F forward against `libm::sqrtf` (2,400 roots, measured).
 ///
-/// 1. An estimate `y`: the exponent-halving bit trick (≈ 4 % off), then three Heron steps
-///    `s ← (s + x/s)/2` in f32 (≈ 6e-4, 2e-7, then within f32 rounding).
-/// 2. The exact check, in integers: with `q` the 24-bit significand of `y`, `y` is the nearest
-///    float iff `(q − ½)² < N < (q + ½)²`, where `N = x / ulp(y)²` is an integer (`x`'s
-///    significand shifted by `e_x − 2 e_y + 23`); that is `d = N − q²` in `[1 − q, q]` (no
-///    square root of a float lies half-way between two floats). `d` is small, so 32-bit
-///    wrapping arithmetic computes it exactly. Outside that range `y` moves one float up or
-///    down (its bit pattern ± 1, which crosses binades correctly); below a power of two the
-///    next float is half an ulp away, so there the lower bound is `1 − q/2`.
+/// 1. An estimate `root`: the exponent-halving bit trick (≤ 3.5 % off), then three Heron steps
+///    `root ← (root + x/root)/2` in f32 (≈ 6e-4, 2e-7, then within f32 rounding).
+/// 2. The exact check, in integers: with `q` the 24-bit significand of `root`, `root` is the
+///    nearest float iff `(q − ½)² < n < (q + ½)²`, where `n = x / ulp(root)²` is an integer
+///    (`x`'s significand shifted left by `e_x − 2 e_root + 23`, between 22 and 25); that is
+///    `d = n − q²` in `[1 − q, q]` (no square root of a float lies half-way between two floats).
+///    `d` is small (|d| < 2^27), so 32-bit wrapping arithmetic computes it exactly although `n`
+///    and `q²` do not fit. Outside that range `root` moves one float up or down (its bit pattern
+///    ± 1, which crosses binades correctly); below a power of two the next float is half an ulp
+///    away, so there the lower bound is `1 − q/2`.
 ///
-/// Scaling `x` by 4 scales every step by exactly 2 (bit trick, Heron steps and shift alike), so
-/// the result depends only on `x`'s significand and exponent parity: the test over all 2^24 such
-/// pairs covers every normal input. Zero, subnormals, negatives, infinities and NaN go to
-/// `libm::sqrtf`.
+/// Scaling `x` by 4 doubles the bit trick's guess and every Heron step exactly and leaves the
+/// shift unchanged, so the result depends only on `x`'s significand and exponent parity: the test
+/// over all 2^24 such pairs covers every normal input. Zero, subnormals, negatives, infinities
+/// and NaN go to `libm::sqrtf`.
 #[inline(always)]
 pub fn correctly_rounded_sqrt(x: f32) -> f32 {
     const SIGNIFICAND_MASK: u32 = (1 << 23) - 1;
+    const IMPLICIT_BIT: u32 = 1 << 23;
     let bits = x.to_bits();
     // Positive normal floats: bit patterns 0x0080_0000..0x7F80_0000.
     if bits.wrapping_sub(0x0080_0000) >= 0x7F00_0000 {
         return libm::sqrtf(x);
     }
-    let mut s = f32::from_bits((bits >> 1).wrapping_add(0x1FBB_4F2E));
+    // Halve the biased exponent (+ 127 << 22 restores the bias), less 0x4_B0D2, which centres the
+    // error of the linear-in-the-significand guess: at most 3.5 %.
+    let mut root = f32::from_bits((bits >> 1).wrapping_add(0x1FBB_4F2E));
     for _ in 0..3 {
-        s = 0.5 * (s + x / s);
+        root = 0.5 * (root + x / root);
     }
-    let y = s.to_bits();
-    let q = (y & SIGNIFICAND_MASK) | (SIGNIFICAND_MASK + 1);
-    let shift = (bits >> 23).wrapping_sub((y >> 23).wrapping_mul(2)).wrapping_add(23 + 127);
-    let n = ((bits & SIGNIFICAND_MASK) | (SIGNIFICAND_MASK + 1)).wrapping_shl(shift);
+    let root_bits = root.to_bits();
+    let q = (root_bits & SIGNIFICAND_MASK) | IMPLICIT_BIT;
+    let shift = (bits >> 23).wrapping_sub((root_bits >> 23).wrapping_mul(2)).wrapping_add(23 + 127);
+    let n = ((bits & SIGNIFICAND_MASK) | IMPLICIT_BIT).wrapping_shl(shift);
     let d = n.wrapping_sub(q.wrapping_mul(q)) as i32;
     // The float below a power of two is half an ulp away, so the midpoint below is a quarter ulp.
-    let down = q >> u32::from(q == SIGNIFICAND_MASK + 1);
+    let lower = 1i32.wrapping_sub((q >> u32::from(q == IMPLICIT_BIT)) as i32);
     if d > q as i32 {
-        f32::from_bits(y.wrapping_add(1))
-    } else if d < 1i32.wrapping_sub(down as i32) {
-        f32::from_bits(y.wrapping_sub(1))
+        f32::from_bits(root_bits.wrapping_add(1))
+    } else if d < lower {
+        f32::from_bits(root_bits.wrapping_sub(1))
     } else {
-        s
+        root
     }
 }
 
@@ -84,7 +88,7 @@ pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_I
 const NORM_ROWS: usize = 3;
 
 /// Columns normalised together (see [`NORM_ROWS`]). Per Cortex-M4F predictor forward, measured
-/// as rows × columns: 9 × 1 (the earlier layout) 6,018,410 instructions, 9 × 2 5,993,306,
+/// as rows × columns (after the folded DCT, before the square root): 9 × 1 (the earlier layout) 6,018,410 instructions, 9 × 2 5,993,306,
 /// 9 × 10 5,997,002, 3 × 2 6,000,602, 3 × 5 5,986,730, **3 × 10 5,971,658**, 3 × 25 6,135,770,
 /// 1 × 10 6,095,594. A 3 × 10 tile's 30 values lie within `vldr`'s ±1020-byte offsets of one
 /// address, where 9 rows (1,600 bytes) need extra address registers. On hosts a row's 50
@@ -112,23 +116,19 @@ pub fn add_layer_norm(
     alpha: &[f32; FEATURES],
     beta: &[f32; FEATURES],
 ) {
-    add_layer_norm_chunked::<NORM_CHUNK>(z, u, alpha, beta);
+    add_layer_norm_tiled::<NORM_CHUNK, NORM_ROWS, NORM_COLUMNS>(z, u, alpha, beta);
 }
 
-/// [`add_layer_norm`] with the statistics summed over chunks of `C` columns (`C` divides 50).
-pub fn add_layer_norm_chunked<const C: usize>(
+/// [`add_layer_norm`] with the statistics summed over chunks of `C` columns (`C` divides 50), and
+/// the normalisation in tiles of `ROWS` features × `COLS` columns (dividing 27 and 50).
+pub fn add_layer_norm_tiled<const C: usize, const ROWS: usize, const COLS: usize>(
     z: &mut [[f32; FRAMES_IN]; FEATURES],
     u: &[[f32; FRAMES_IN]; FEATURES],
     alpha: &[f32; FEATURES],
     beta: &[f32; FEATURES],
 ) {
     const {
-        assert!(
-            C > 0
-                && FRAMES_IN.is_multiple_of(C)
-                && FEATURES.is_multiple_of(NORM_ROWS)
-                && FRAMES_IN.is_multiple_of(NORM_COLUMNS)
-        )
+        assert!(C > 0 && FRAMES_IN.is_multiple_of(C) && FEATURES.is_multiple_of(ROWS) && FRAMES_IN.is_multiple_of(COLS))
     };
     let mut mean = [0.0f32; FRAMES_IN];
     let mut inv_std = [0.0f32; FRAMES_IN];
@@ -137,17 +137,17 @@ pub fn add_layer_norm_chunked<const C: usize>(
     for (k0, (m, s)) in (0..).step_by(C).zip(mean_chunks.iter_mut().zip(inv_std_chunks)) {
         column_statistics(u, k0, m, s);
     }
-    let (z_tiles, _) = z.as_chunks_mut::<NORM_ROWS>();
-    let (u_tiles, _) = u.as_chunks::<NORM_ROWS>();
-    let (alpha_tiles, _) = alpha.as_chunks::<NORM_ROWS>();
-    let (beta_tiles, _) = beta.as_chunks::<NORM_ROWS>();
-    let (mean_steps, _) = mean.as_chunks::<NORM_COLUMNS>();
-    let (inv_std_steps, _) = inv_std.as_chunks::<NORM_COLUMNS>();
+    let (z_tiles, _) = z.as_chunks_mut::<ROWS>();
+    let (u_tiles, _) = u.as_chunks::<ROWS>();
+    let (alpha_tiles, _) = alpha.as_chunks::<ROWS>();
+    let (beta_tiles, _) = beta.as_chunks::<ROWS>();
+    let (mean_steps, _) = mean.as_chunks::<COLS>();
+    let (inv_std_steps, _) = inv_std.as_chunks::<COLS>();
     for ((z_tile, u_tile), (a, b)) in z_tiles.iter_mut().zip(u_tiles).zip(alpha_tiles.iter().zip(beta_tiles)) {
-        for (k0, (m, s)) in (0..).step_by(NORM_COLUMNS).zip(mean_steps.iter().zip(inv_std_steps)) {
+        for (k0, (m, s)) in (0..).step_by(COLS).zip(mean_steps.iter().zip(inv_std_steps)) {
             for ((z_row, u_row), (&a, &b)) in z_tile.iter_mut().zip(u_tile).zip(a.iter().zip(b)) {
-                let z_columns = z_row.get_mut(k0..).and_then(<[f32]>::first_chunk_mut::<NORM_COLUMNS>);
-                let u_columns = u_row.get(k0..).and_then(<[f32]>::first_chunk::<NORM_COLUMNS>);
+                let z_columns = z_row.get_mut(k0..).and_then(<[f32]>::first_chunk_mut::<COLS>);
+                let u_columns = u_row.get(k0..).and_then(<[f32]>::first_chunk::<COLS>);
                 let (Some(z_columns), Some(u_columns)) = (z_columns, u_columns) else { continue };
                 for (((z, &x), &m), &s) in z_columns.iter_mut().zip(u_columns).zip(m).zip(s) {
                     *z = (*z + b) + (x - m) * s * a;
@@ -238,16 +238,16 @@ mod tests {
     }
 
     #[test]
-    fn host_and_mcu_chunkings_are_bit_identical() {
+    fn host_and_mcu_tilings_are_bit_identical() {
         let u = sample();
         let alpha: [f32; FEATURES] = core::array::from_fn(|f| 0.5 + f as f32 * 0.05);
         let beta: [f32; FEATURES] = core::array::from_fn(|f| f as f32 * 0.01);
         let start: [[f32; FRAMES_IN]; FEATURES] =
             core::array::from_fn(|f| core::array::from_fn(|k| (f + k) as f32 * 0.01));
         let (mut a, mut b, mut c) = (start, start, start);
-        add_layer_norm_chunked::<50>(&mut a, &u, &alpha, &beta);
-        add_layer_norm_chunked::<10>(&mut b, &u, &alpha, &beta);
-        add_layer_norm_chunked::<5>(&mut c, &u, &alpha, &beta);
+        add_layer_norm_tiled::<50, 3, 50>(&mut a, &u, &alpha, &beta);
+        add_layer_norm_tiled::<10, 9, 1>(&mut b, &u, &alpha, &beta);
+        add_layer_norm_tiled::<5, 3, 10>(&mut c, &u, &alpha, &beta);
         let bits = |m: &[[f32; FRAMES_IN]; FEATURES]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&a), bits(&b));
         assert_eq!(bits(&a), bits(&c));

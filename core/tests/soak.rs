@@ -14,7 +14,8 @@
 //!   of a clean stream;
 //! - the session's stream equals the reference (`PartialEq`, every field): no state corruption;
 //! - nothing in the loop touches the heap (a counting global allocator: zero allocations), the
-//!   types are fixed-size, and the process's resident memory does not grow.
+//!   types are fixed-size, and the process's anonymous resident memory (heap and stack) does not
+//!   grow by more than 256 kB.
 //!
 //! Debug builds stream 3,000 frames (about 15 s: the model calls are slow unoptimised); release builds 1,000,000
 //! (`cargo test -p intentmotion-core --release --test soak -- --nocapture`, as `.ci/run` does).
@@ -155,11 +156,18 @@ struct Counts {
     recoveries: u64,
 }
 
+/// Resident anonymous memory (heap and stack; `RssAnon` in `/proc/self/status`), kB. Not the
+/// whole resident set: that also counts the pages of the test binary's code as each path first
+/// runs, about 1 MB for an unoptimised build, which says nothing about the state growing.
 fn resident_kb() -> u64 {
-    std::fs::read_to_string("/proc/self/statm")
+    std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.split_whitespace().nth(1).and_then(|p| p.parse::<u64>().ok()))
-        .map_or(0, |pages| pages * 4)
+        .and_then(|s| {
+            s.lines()
+                .find_map(|line| line.strip_prefix("RssAnon:"))
+                .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .unwrap_or(0)
 }
 
 /// A plain `main` (`harness = false` in Cargo.toml): libtest's own threads allocate (e.g. its
@@ -398,7 +406,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
     );
     assert!(session.stream() == &*reference);
     assert!(counts.recoveries > 0 && counts.predictions > 0 && counts.rejected_lines > 0, "{counts:?}");
-    assert!(rss_after <= rss_before + 1024, "resident memory grew from {rss_before} kB to {rss_after} kB");
+    assert!(rss_after <= rss_before + 256, "anonymous resident memory grew from {rss_before} kB to {rss_after} kB");
     let frame_time = elapsed.saturating_sub(command_time).as_secs_f64();
     println!(
         "soak: {frames} frames in {:.2} s = {:.0} frames/s overall; {:.2} s of it for {} commands answered by the \
