@@ -19,11 +19,11 @@ pub const FOLDED_FRAMES: usize = FRAMES_IN / 2;
 
 /// The even DCT rows on the folded frames: `DCT_EVEN[j][n] = DCT[2j][n]`, `n < 25`.
 /// Shape `[25 coefficients][25 folded frames]`.
-pub static DCT_EVEN: [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] = dct_half(0);
+pub static DCT_EVEN: [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] = dct_block(0, 2);
 
 /// The odd DCT rows on the folded frames: `DCT_ODD[j][n] = DCT[2j + 1][n]`, `n < 25`.
 /// Shape `[25 coefficients][25 folded frames]`.
-pub static DCT_ODD: [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] = dct_half(1);
+pub static DCT_ODD: [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] = dct_block(1, 2);
 
 /// The DCT coefficient held by row `row` of [`folded_dct`]'s output: rows `0..25` hold the even
 /// coefficients `0, 2, …, 48`, rows `25..50` the odd ones `1, 3, …, 49`.
@@ -67,48 +67,31 @@ pub fn folded_dct<const F: usize>(
 
 /// Rows `0..FRAMES_OUT` of the inverse DCT, transposed: `IDCT_COLS[k][t] = IDCT[t][k] = DCT[k][t]`.
 /// Shape `[50 coefficients][10 frames]`.
-pub static IDCT_COLS: [[f32; FRAMES_OUT]; FRAMES_IN] = idct_cols();
+pub static IDCT_COLS: [[f32; FRAMES_OUT]; FRAMES_IN] = dct_block(0, 1);
 
 /// `IDCT_ROW_SUMS[t] = Σ_k IDCT[t][k]`, summed in order of `k`: the inverse DCT of a coefficient
 /// vector that is the same in every row (fc_out's bias) at frame `t`.
 pub static IDCT_ROW_SUMS: [f32; FRAMES_OUT] = idct_row_sums();
 
+/// `block[j][n] = DCT[first + stride · j][n]`, `j < ROWS`, `n < COLS`: a block of the DCT's rows
+/// and leading columns, as the folded halves and the used IDCT rows take it.
 #[allow(
     clippy::indexing_slicing,
     clippy::arithmetic_side_effects,
     reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
 )]
-const fn dct_half(parity: usize) -> [[f32; FOLDED_FRAMES]; FOLDED_FRAMES] {
-    let mut half = [[0.0; FOLDED_FRAMES]; FOLDED_FRAMES];
+const fn dct_block<const ROWS: usize, const COLS: usize>(first: usize, stride: usize) -> [[f32; COLS]; ROWS] {
+    let mut block = [[0.0; COLS]; ROWS];
     let mut j = 0;
-    while j < FOLDED_FRAMES {
+    while j < ROWS {
         let mut n = 0;
-        while n < FOLDED_FRAMES {
-            half[j][n] = DCT[2 * j + parity][n];
+        while n < COLS {
+            block[j][n] = DCT[first + stride * j][n];
             n += 1;
         }
         j += 1;
     }
-    half
-}
-
-#[allow(
-    clippy::indexing_slicing,
-    clippy::arithmetic_side_effects,
-    reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
-)]
-const fn idct_cols() -> [[f32; FRAMES_OUT]; FRAMES_IN] {
-    let mut cols = [[0.0; FRAMES_OUT]; FRAMES_IN];
-    let mut k = 0;
-    while k < FRAMES_IN {
-        let mut t = 0;
-        while t < FRAMES_OUT {
-            cols[k][t] = DCT[k][t];
-            t += 1;
-        }
-        k += 1;
-    }
-    cols
+    block
 }
 
 #[allow(
