@@ -19,7 +19,7 @@ use intentmotion_core::PredictorWeights;
 use crate::data::Trial;
 use crate::eval::{EvalConfig, EvalError, FoldReport, Models, evaluate};
 use crate::loss::LossConfig;
-use crate::train::{History, TrainConfig, TrainError, train_predictor};
+use crate::train::{BatchOrder, History, TrainConfig, TrainError, train_predictor};
 
 /// One row's recipe.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -118,8 +118,9 @@ pub fn run(setup: &Setup<'_>, mut progress: impl FnMut(&Row)) -> Result<Vec<RowR
             (false, Some(p)) => (Box::new(p.clone()), History::default()),
             _ => {
                 let row_cfg = TrainConfig { losses: row.losses, ..*cfg };
-                let t = train_predictor(train, stride, row.conditioned, pretrained, &row_cfg, quiet)
-                    .map_err(|e| AblationError::Train(row.name, e))?;
+                let t =
+                    train_predictor(train, stride, row.conditioned, pretrained, &row_cfg, BatchOrder::Seeded, quiet)
+                        .map_err(|e| AblationError::Train(row.name, e))?;
                 (t.weights, t.history)
             }
         };

@@ -19,7 +19,9 @@ use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model_file::{load_classifier, load_predictor, load_window};
 use intentmotion_trainer::report::ReportContext;
 use intentmotion_trainer::train::History;
-use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig, train_classifier, train_predictor};
+use intentmotion_trainer::train::{
+    BatchOrder, BatchPlan, ClassWeighting, EndEffectorFrame, TrainConfig, train_classifier, train_predictor,
+};
 use intentmotion_trainer::{ablation, init, plot, pth, report};
 
 /// See the `mimalloc` entry in Cargo.toml.
@@ -86,6 +88,10 @@ enum Command {
         /// Also write the loss history (JSON) here.
         #[arg(long)]
         history: Option<PathBuf>,
+        /// Train on the batches and reversals in this file instead of the seeded ones (layout:
+        /// `BatchPlan` in the library docs; made by `tools/pytorch_lockstep.py order`).
+        #[arg(long)]
+        batch_order: Option<PathBuf>,
     },
     /// Evaluate a predictor (and classifier) with 25-frame rollouts, and the baselines.
     Eval {
@@ -296,6 +302,9 @@ struct RecipeArgs {
     /// Final learning rate.
     #[arg(long, default_value_t = 1e-5)]
     lr_min: f64,
+    /// Linear learning-rate warm-up over this many iterations (0: none, the paper's recipe).
+    #[arg(long, default_value_t = 0)]
+    warmup: usize,
     /// Adam L2 weight decay.
     #[arg(long, default_value_t = 1e-4)]
     weight_decay: f32,
@@ -445,7 +454,9 @@ fn run(cli: Cli) -> CliResult {
             }
             Ok(())
         }
-        Command::Train { data, recipe, output, history } => train_command(&data, &recipe, &output, history.as_deref()),
+        Command::Train { data, recipe, output, history, batch_order } => {
+            train_command(&data, &recipe, &output, history.as_deref(), batch_order.as_deref())
+        }
         Command::Eval { data, eval } => eval_command(&data, &eval),
         Command::Export { weights, output, int8 } => export(&weights, &output, int8),
         Command::Demo { out, iters, batch, trials, threads, quiet } => {
@@ -525,9 +536,9 @@ fn bench_train(iters: usize, batch: usize, classifier: bool, threads: usize) -> 
         Net::Predictor(predictor_model(888, true, None)?)
     };
     let warm = TrainConfig { iters: 2, batch, threads, ..TrainConfig::default() };
-    train(&net, &windows, &warm, true)?;
+    train(&net, &windows, &warm, BatchOrder::Seeded, true)?;
     let cfg = TrainConfig { iters, ..warm };
-    let history = train(&net, &windows, &cfg, false)?;
+    let history = train(&net, &windows, &cfg, BatchOrder::Seeded, false)?;
     let rate = iters as f64 / history.seconds;
     println!("iterations/s (batch {batch}): {rate:.2}");
     println!("projected 5000 iterations: {:.1} min", 5000.0 / rate / 60.0);
@@ -598,6 +609,7 @@ impl RecipeArgs {
             batch: self.batch,
             lr_max: self.lr,
             lr_min: self.lr_min,
+            warmup: self.warmup,
             weight_decay: self.weight_decay,
             seed: self.seed,
             reverse_p: self.reverse,
@@ -619,17 +631,32 @@ impl RecipeArgs {
     }
 }
 
-fn train_command(data: &DataArgs, recipe: &RecipeArgs, output: &Path, history: Option<&Path>) -> CliResult {
+fn train_command(
+    data: &DataArgs,
+    recipe: &RecipeArgs,
+    output: &Path,
+    history: Option<&Path>,
+    batch_order: Option<&Path>,
+) -> CliResult {
     let (trials, line) = training_trials(data)?;
     eprintln!("{line}");
     let cfg = recipe.config();
+    let plan = match batch_order {
+        Some(path) => {
+            let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            Some(BatchPlan::from_bytes(&bytes, cfg.batch).map_err(|e| format!("{}: {e}", path.display()))?)
+        }
+        None => None,
+    };
+    let order = plan.as_ref().map_or(BatchOrder::Seeded, BatchOrder::Planned);
     let (bytes, history_data, what) = if recipe.classifier {
         let init = recipe.init.as_deref().map(load_classifier).transpose()?;
-        let t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, recipe.quiet)?;
+        let t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
         (t.weights.to_weight_file(), t.history, format!("classifier, {} windows", t.windows))
     } else {
         let init = recipe.init.as_deref().map(load_predictor).transpose()?;
-        let t = train_predictor(&trials, recipe.stride, recipe.conditioned(), init.as_deref(), &cfg, recipe.quiet)?;
+        let t =
+            train_predictor(&trials, recipe.stride, recipe.conditioned(), init.as_deref(), &cfg, order, recipe.quiet)?;
         (t.weights.to_weight_file(), t.history, format!("{}, {} windows", predictor_kind(&t.weights), t.windows))
     };
     write_file(output, &bytes)?;
@@ -763,10 +790,10 @@ fn demo(args: &DemoArgs) -> CliResult {
     );
     let cfg = TrainConfig { iters: args.iters, batch: args.batch, threads: args.threads, ..TrainConfig::default() };
     eprintln!("training the IntentMotion predictor ({} iterations, batch {})", args.iters, args.batch);
-    let predictor = train_predictor(&train.trials, 1, true, None, &cfg, args.quiet)?;
+    let predictor = train_predictor(&train.trials, 1, true, None, &cfg, BatchOrder::Seeded, args.quiet)?;
     eprintln!("training the intention classifier");
     let classifier_cfg = TrainConfig { losses: LossConfig::SIMLPE, ..cfg };
-    let classifier = train_classifier(&train.trials, 1, None, &classifier_cfg, args.quiet)?;
+    let classifier = train_classifier(&train.trials, 1, None, &classifier_cfg, BatchOrder::Seeded, args.quiet)?;
     let (p_path, c_path) = (args.out.join("predictor.imw"), args.out.join("classifier.imw"));
     write_file(&p_path, &predictor.weights.to_weight_file())?;
     write_file(&c_path, &classifier.weights.to_weight_file())?;

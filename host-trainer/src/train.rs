@@ -56,6 +56,9 @@ pub struct TrainConfig {
     pub lr_max: f64,
     /// Learning rate at the last iteration.
     pub lr_min: f64,
+    /// Iterations over which the learning rate ramps up linearly to the cosine schedule (0 = none,
+    /// the paper's recipe). See [`cosine_lr`].
+    pub warmup: usize,
     /// L2 weight decay, added to the gradient.
     pub weight_decay: f32,
     /// Seed of the initial weights, the batch order and the reversals.
@@ -80,6 +83,7 @@ impl Default for TrainConfig {
             batch: 256,
             lr_max: 1e-2,
             lr_min: 1e-5,
+            warmup: 0,
             weight_decay: 1e-4,
             seed: 888,
             reverse_p: 0.5,
@@ -91,10 +95,17 @@ impl Default for TrainConfig {
     }
 }
 
-/// Cosine annealing from `lr_max` at iteration 0 to `lr_min` at iteration `iters − 1`.
+/// Cosine annealing from `lr_max` at iteration 0 to `lr_min` at iteration `iters − 1`, scaled by
+/// `(iteration + 1) / warmup` during the first `warmup` iterations.
+///
+/// Why a warm-up: Adam's first update moves every weight by about `lr_max` whatever its gradient,
+/// so at 1e-2 it turns the near-zero (1e-9) temporal layers of siMLPe's "repeat the last frame"
+/// initialisation into ±1e-2 ones, and the loss jumps from 0.04 to about 50 before it recovers.
 pub fn cosine_lr(cfg: &TrainConfig, iteration: usize) -> f64 {
     let progress = if cfg.iters > 1 { iteration as f64 / (cfg.iters - 1) as f64 } else { 1.0 };
-    cfg.lr_min + 0.5 * (cfg.lr_max - cfg.lr_min) * (1.0 + (std::f64::consts::PI * progress).cos())
+    let cosine = cfg.lr_min + 0.5 * (cfg.lr_max - cfg.lr_min) * (1.0 + (std::f64::consts::PI * progress).cos());
+    let ramp = if iteration < cfg.warmup { (iteration + 1) as f64 / cfg.warmup as f64 } else { 1.0 };
+    cosine * ramp
 }
 
 /// Why training stopped.
@@ -113,6 +124,9 @@ pub enum TrainError {
         /// Training windows (all of the other class).
         windows: usize,
     },
+    /// A [`BatchPlan`] that does not fit the run: too few iterations, or a window index beyond
+    /// the training windows.
+    BatchPlan(String),
     /// The loss became NaN or infinite; training never continues past it.
     NonFinite {
         /// The iteration (0-based).
@@ -131,6 +145,7 @@ impl fmt::Display for TrainError {
             Self::MissingClass { class, windows } => {
                 write!(f, "none of the {windows} training windows has intention {class}: cannot train a classifier")
             }
+            Self::BatchPlan(why) => write!(f, "batch order: {why}"),
             Self::NonFinite { iteration, terms } => {
                 write!(f, "loss is not finite at iteration {iteration} ({terms}); stopping (try a lower --lr)")
             }
@@ -303,6 +318,120 @@ impl Sampler {
     }
 }
 
+/// Which windows each iteration trains on, and which of them are reversed in time.
+#[derive(Clone, Copy, Debug)]
+pub enum BatchOrder<'a> {
+    /// Epoch-shuffled from [`TrainConfig::seed`], reversal coins with [`TrainConfig::reverse_p`]
+    /// (the recipe).
+    Seeded,
+    /// Fixed in advance, e.g. shared with another implementation for a lockstep comparison
+    /// (`tools/pytorch_lockstep.py`); `reverse_p` is not used.
+    Planned(&'a BatchPlan),
+}
+
+/// A fixed batch order: for each iteration, `batch` window indices and a reversal flag for each.
+///
+/// File layout (`intentmotion train --batch-order FILE`), per iteration: `batch` window indices
+/// (u32 LE, into the training windows in trial order, then start order), then `batch` bytes
+/// (1 = reverse the 60-frame window, 0 = keep it).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BatchPlan {
+    batch: usize,
+    indices: Vec<usize>,
+    reversed: Vec<bool>,
+}
+
+/// Why bytes are not a [`BatchPlan`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum BatchPlanError {
+    /// The length is not a positive multiple of one iteration's `5 · batch` bytes.
+    Length {
+        /// Bytes given.
+        len: usize,
+        /// Windows per batch.
+        batch: usize,
+    },
+    /// A reversal flag that is neither 0 nor 1.
+    Flag {
+        /// Its byte offset.
+        offset: usize,
+        /// Its value.
+        value: u8,
+    },
+}
+
+impl fmt::Display for BatchPlanError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Length { len, batch } => {
+                write!(
+                    f,
+                    "{len} bytes is not a whole number of iterations of {batch} windows ({} bytes each)",
+                    5 * batch
+                )
+            }
+            Self::Flag { offset, value } => write!(f, "reversal flag {value} at byte {offset} is neither 0 nor 1"),
+        }
+    }
+}
+
+impl std::error::Error for BatchPlanError {}
+
+impl BatchPlan {
+    /// Parses the file layout above for batches of `batch` windows.
+    ///
+    /// # Errors
+    /// A length that is not a whole number of iterations, or a flag other than 0 and 1.
+    pub fn from_bytes(bytes: &[u8], batch: usize) -> Result<Self, BatchPlanError> {
+        let record = 5 * batch;
+        if record == 0 || bytes.is_empty() || !bytes.len().is_multiple_of(record) {
+            return Err(BatchPlanError::Length { len: bytes.len(), batch });
+        }
+        let mut plan = Self { batch, indices: Vec::new(), reversed: Vec::new() };
+        for (k, iteration) in bytes.chunks_exact(record).enumerate() {
+            let (indices, flags) = iteration.split_at(4 * batch);
+            plan.indices.extend(indices.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize));
+            for (j, &value) in flags.iter().enumerate() {
+                match value {
+                    0 | 1 => plan.reversed.push(value == 1),
+                    _ => return Err(BatchPlanError::Flag { offset: k * record + 4 * batch + j, value }),
+                }
+            }
+        }
+        Ok(plan)
+    }
+
+    /// Iterations in the plan.
+    pub fn iterations(&self) -> usize {
+        self.indices.len() / self.batch.max(1)
+    }
+
+    /// Iteration `i`'s window indices and reversal flags (empty beyond the plan).
+    fn iteration(&self, i: usize) -> (&[usize], &[bool]) {
+        let range = (i * self.batch).min(self.indices.len())..((i + 1) * self.batch).min(self.indices.len());
+        (&self.indices[range.clone()], &self.reversed[range])
+    }
+
+    /// Checks the plan covers `cfg`'s iterations at its batch size, within `windows` windows.
+    fn check(&self, cfg: &TrainConfig, windows: usize) -> Result<(), TrainError> {
+        if self.batch != cfg.batch || self.iterations() < cfg.iters {
+            return Err(TrainError::BatchPlan(format!(
+                "{} iterations of {} windows, the run needs {} of {}",
+                self.iterations(),
+                self.batch,
+                cfg.iters,
+                cfg.batch
+            )));
+        }
+        match self.indices.iter().max() {
+            Some(&max) if max >= windows => {
+                Err(TrainError::BatchPlan(format!("window index {max}, but there are {windows} training windows")))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// A training batch on the host: flat `[B][50][27]` inputs and `[B][10][27]` targets.
 struct HostBatch {
     inputs: Vec<f32>,
@@ -453,13 +582,23 @@ fn progress(iters: usize, quiet: bool) -> ProgressBar {
     bar
 }
 
-/// Trains `net` in place on `windows` (50 + 10, see [`WindowSpec::TRAIN`]).
+/// Trains `net` in place on `windows` (50 + 10, see [`WindowSpec::TRAIN`]), in batch order `order`.
 ///
 /// # Errors
-/// No windows, a non-finite loss (naming the iteration), or a tensor error.
-pub fn train(net: &Net, windows: &Windows, cfg: &TrainConfig, quiet: bool) -> Result<History, TrainError> {
+/// No windows, a batch plan that does not fit, a non-finite loss (naming the iteration), or a
+/// tensor error.
+pub fn train(
+    net: &Net,
+    windows: &Windows,
+    cfg: &TrainConfig,
+    order: BatchOrder<'_>,
+    quiet: bool,
+) -> Result<History, TrainError> {
     if windows.is_empty() || windows.spec().span() != WindowSpec::TRAIN.span() {
         return Err(TrainError::NoWindows);
+    }
+    if let BatchOrder::Planned(plan) = order {
+        plan.check(cfg, windows.len())?;
     }
     let vars = net.vars();
     let mut adam = Adam::new(&vars, cfg.weight_decay)?;
@@ -469,8 +608,17 @@ pub fn train(net: &Net, windows: &Windows, cfg: &TrainConfig, quiet: bool) -> Re
     let bar = progress(cfg.iters, quiet);
     let start = Instant::now();
     for iteration in 0..cfg.iters {
-        let indices = sampler.batch(cfg.batch);
-        let reversed: Vec<bool> = indices.iter().map(|_| sampler.coin(cfg.reverse_p)).collect();
+        let (indices, reversed) = match order {
+            BatchOrder::Seeded => {
+                let indices = sampler.batch(cfg.batch);
+                let reversed: Vec<bool> = indices.iter().map(|_| sampler.coin(cfg.reverse_p)).collect();
+                (indices, reversed)
+            }
+            BatchOrder::Planned(plan) => {
+                let (indices, reversed) = plan.iteration(iteration);
+                (indices.to_vec(), reversed.to_vec())
+            }
+        };
         let labels = indices.iter().map(|&i| usize::from(windows.intentions()[i]));
         let norm = Normalisers {
             samples: indices.len(),
@@ -562,7 +710,7 @@ pub struct Trained<W> {
 }
 
 /// Trains a predictor on every trial of `trials` (windows `50 + 10`, `stride`), from the seeded
-/// initialisation or from `init` (fine-tuning).
+/// initialisation or from `init` (fine-tuning), in batch order `order`.
 ///
 /// # Errors
 /// See [`train`].
@@ -572,12 +720,13 @@ pub fn train_predictor(
     conditioned: bool,
     init: Option<&PredictorWeights<f32>>,
     cfg: &TrainConfig,
+    order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<Trained<PredictorWeights<f32>>, TrainError> {
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
     // The clone shares the parameters (`Var`s are shared handles) and so sees the updates.
     let model = predictor_model(cfg.seed, conditioned, init)?;
-    let history = train(&Net::Predictor(model.clone()), &windows, cfg, quiet)?;
+    let history = train(&Net::Predictor(model.clone()), &windows, cfg, order, quiet)?;
     Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
 }
 
@@ -590,6 +739,7 @@ pub fn train_classifier(
     stride: usize,
     init: Option<&ClassifierWeights<f32>>,
     cfg: &TrainConfig,
+    order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<Trained<ClassifierWeights<f32>>, TrainError> {
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
@@ -597,6 +747,6 @@ pub fn train_classifier(
         return Err(TrainError::MissingClass { class, windows: windows.len() });
     }
     let model = classifier_model(cfg.seed, init)?;
-    let history = train(&Net::Classifier(model.clone()), &windows, cfg, quiet)?;
+    let history = train(&Net::Classifier(model.clone()), &windows, cfg, order, quiet)?;
     Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
 }

@@ -6,7 +6,9 @@ use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Intention, Predi
 use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows};
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model::{Classifier, Predictor, block};
-use intentmotion_trainer::train::{Adam, TrainConfig, TrainError, cosine_lr, train_classifier, train_predictor};
+use intentmotion_trainer::train::{
+    Adam, BatchOrder, BatchPlan, BatchPlanError, TrainConfig, TrainError, cosine_lr, train_classifier, train_predictor,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -190,12 +192,23 @@ fn cosine_schedule_runs_from_max_to_min() {
     assert!((cosine_lr(&cfg, 100) - 1e-5).abs() < 1e-12);
 }
 
+#[test]
+fn warmup_ramps_linearly_into_the_cosine_schedule() {
+    let plain = TrainConfig { iters: 101, ..TrainConfig::default() };
+    let warm = TrainConfig { warmup: 10, ..plain };
+    assert!((cosine_lr(&warm, 0) - 0.1 * cosine_lr(&plain, 0)).abs() < 1e-12);
+    assert!((cosine_lr(&warm, 4) - 0.5 * cosine_lr(&plain, 4)).abs() < 1e-12);
+    for iteration in [9, 10, 50, 100] {
+        assert_eq!(cosine_lr(&warm, iteration), cosine_lr(&plain, iteration), "iteration {iteration}");
+    }
+}
+
 /// A short run on synthetic data lowers the loss, and the same seed gives the same weights.
 #[test]
 fn a_short_run_reduces_the_loss_and_is_deterministic() {
     let data = generate(SyntheticConfig { trials: 12, ..SyntheticConfig::default() });
     let cfg = TrainConfig { iters: 25, batch: 8, lr_max: 1e-3, losses: LossConfig::FULL, ..TrainConfig::default() };
-    let trained = train_predictor(&data.trials, 3, true, None, &cfg, true).unwrap();
+    let trained = train_predictor(&data.trials, 3, true, None, &cfg, BatchOrder::Seeded, true).unwrap();
     let history = &trained.history;
     let (first, last) = (history.head_mean(5), history.tail_mean(5));
     println!("loss {first} → {last}");
@@ -203,10 +216,52 @@ fn a_short_run_reduces_the_loss_and_is_deterministic() {
     assert_eq!(history.terms, ["re", "v", "vr", "rer", "c"]);
     let short = TrainConfig { iters: 3, ..cfg };
     let (a, b) = (
-        train_predictor(&data.trials, 3, true, None, &short, true).unwrap(),
-        train_predictor(&data.trials, 3, true, None, &short, true).unwrap(),
+        train_predictor(&data.trials, 3, true, None, &short, BatchOrder::Seeded, true).unwrap(),
+        train_predictor(&data.trials, 3, true, None, &short, BatchOrder::Seeded, true).unwrap(),
     );
     assert_eq!(a.weights, b.weights, "same seed, different weights");
+}
+
+/// The bytes of a batch plan: per iteration, the window indices (u32 LE) and the flags.
+fn plan_bytes(iterations: &[(&[u32], &[u8])]) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    for (indices, flags) in iterations {
+        indices.iter().for_each(|i| bytes.extend_from_slice(&i.to_le_bytes()));
+        bytes.extend_from_slice(flags);
+    }
+    bytes
+}
+
+/// A planned batch order is what the run trains on: the same plan gives the same weights,
+/// another window or another reversal flag gives other weights, and a plan that does not fit
+/// the run (too short, an index beyond the windows, bad bytes) is refused.
+#[test]
+fn a_batch_plan_decides_the_batches_and_is_checked() {
+    let data = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() });
+    let cfg = TrainConfig { iters: 2, batch: 2, lr_max: 1e-3, losses: LossConfig::SIMLPE, ..TrainConfig::default() };
+    let run = |bytes: &[u8]| {
+        let plan = BatchPlan::from_bytes(bytes, cfg.batch).unwrap();
+        train_predictor(&data.trials, 20, false, None, &cfg, BatchOrder::Planned(&plan), true)
+    };
+    let base = plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 3], &[1, 0])]);
+    let (a, b) = (run(&base).unwrap(), run(&base).unwrap());
+    assert_eq!(a.weights, b.weights, "same plan, different weights");
+    let other_window = run(&plan_bytes(&[(&[0, 4], &[0, 1]), (&[2, 3], &[1, 0])])).unwrap();
+    let other_flag = run(&plan_bytes(&[(&[0, 1], &[0, 0]), (&[2, 3], &[1, 0])])).unwrap();
+    assert_ne!(a.weights, other_window.weights, "the plan's windows were not used");
+    assert_ne!(a.weights, other_flag.weights, "the plan's reversal flags were not used");
+
+    let too_short = run(&plan_bytes(&[(&[0, 1], &[0, 1])])).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(too_short.contains("1 iterations of 2 windows, the run needs 2 of 2"), "{too_short}");
+    let beyond = run(&plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 1_000_000], &[1, 0])]));
+    let beyond = beyond.err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(beyond.contains("window index 1000000, but there are"), "{beyond}");
+    assert_eq!(BatchPlan::from_bytes(&base[1..], 2), Err(BatchPlanError::Length { len: 19, batch: 2 }));
+    assert_eq!(BatchPlan::from_bytes(&[], 2), Err(BatchPlanError::Length { len: 0, batch: 2 }));
+    let mut bad_flag = base.clone();
+    bad_flag[9] = 2;
+    assert_eq!(BatchPlan::from_bytes(&bad_flag, 2), Err(BatchPlanError::Flag { offset: 9, value: 2 }));
+    assert_eq!(BatchPlan::from_bytes(&base, 2).map(|p| p.iterations()), Ok(2));
 }
 
 /// Training that cannot work stops with an error instead of writing a model: a classifier
@@ -218,12 +273,15 @@ fn hopeless_training_stops_with_a_clear_error() {
         trial.intention.fill(0);
     }
     let cfg = TrainConfig { iters: 2, batch: 4, ..TrainConfig::default() };
-    let err = train_classifier(&data.trials, 20, None, &cfg, true).err().map(|e| e.to_string()).unwrap_or_default();
+    let err = train_classifier(&data.trials, 20, None, &cfg, BatchOrder::Seeded, true)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
     assert!(err.contains("has intention 1: cannot train a classifier"), "{err}");
 
     let data = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() });
     let wild = TrainConfig { iters: 20, batch: 4, lr_max: 1e9, lr_min: 1e9, ..TrainConfig::default() };
-    match train_predictor(&data.trials, 20, true, None, &wild, true) {
+    match train_predictor(&data.trials, 20, true, None, &wild, BatchOrder::Seeded, true) {
         Err(TrainError::NonFinite { iteration, terms }) => println!("stopped at iteration {iteration}: {terms}"),
         Err(e) => panic!("unexpected error {e}"),
         Ok(_) => panic!("a learning rate of 1e9 trained to a finite loss"),
