@@ -89,7 +89,7 @@ enum Command {
         #[arg(long)]
         history: Option<PathBuf>,
         /// Train on the batches and reversals in this file instead of the seeded ones (layout:
-        /// `BatchPlan` in the library docs; made by `tools/pytorch_lockstep.py order`).
+        /// `BatchPlan` in the library docs; made by `host-trainer/tools/pytorch_lockstep.py order`).
         #[arg(long)]
         batch_order: Option<PathBuf>,
     },

@@ -100,7 +100,9 @@ impl Default for TrainConfig {
 ///
 /// Why a warm-up: Adam's first update moves every weight by about `lr_max` whatever its gradient,
 /// so at 1e-2 it turns the near-zero (1e-9) temporal layers of siMLPe's "repeat the last frame"
-/// initialisation into ±1e-2 ones, and the loss jumps from 0.04 to about 50 before it recovers.
+/// initialisation into ±1e-2 ones, and the loss jumps from 0.04 to 50–66 (giver track, seeds 3
+/// and 888) before it recovers. A 250-iteration warm-up avoids that jump and trains far better
+/// models (README, "Training and evaluation").
 pub fn cosine_lr(cfg: &TrainConfig, iteration: usize) -> f64 {
     let progress = if cfg.iters > 1 { iteration as f64 / (cfg.iters - 1) as f64 } else { 1.0 };
     let cosine = cfg.lr_min + 0.5 * (cfg.lr_max - cfg.lr_min) * (1.0 + (std::f64::consts::PI * progress).cos());
@@ -325,7 +327,7 @@ pub enum BatchOrder<'a> {
     /// (the recipe).
     Seeded,
     /// Fixed in advance, e.g. shared with another implementation for a lockstep comparison
-    /// (`tools/pytorch_lockstep.py`); `reverse_p` is not used.
+    /// (`host-trainer/tools/pytorch_lockstep.py`); `reverse_p` is not used.
     Planned(&'a BatchPlan),
 }
 
