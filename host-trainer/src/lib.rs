@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! data/ (CSV | IRI | synthetic → windows)
-//!   → model (candle, = core's forward) + loss → train (Adam, cosine, shards)   → core weights
+//!   → model (candle, = core's forward) + loss → train (Adam, cosine, warm-up, shards, plans) → core weights
 //!   → eval (core rollouts, baselines) → metrics → report (JSON, markdown) + plot (PNG)
 //!   → dropout (the same rollouts through core's FrameStream with lost joints and frames)
 //! ablation: the paper's rows, each trained and evaluated

@@ -296,7 +296,7 @@ struct RecipeArgs {
     /// Batch size.
     #[arg(long, default_value_t = 256)]
     batch: usize,
-    /// Initial learning rate (cosine-annealed to --lr-min).
+    /// Peak learning rate (at iteration 0, or after --warmup; cosine-annealed to --lr-min).
     #[arg(long, default_value_t = 1e-2)]
     lr: f64,
     /// Final learning rate.
@@ -308,10 +308,10 @@ struct RecipeArgs {
     /// Adam L2 weight decay.
     #[arg(long, default_value_t = 1e-4)]
     weight_decay: f32,
-    /// Probability of reversing a training window in time.
+    /// Probability of reversing a training window in time (unused with --batch-order).
     #[arg(long, default_value_t = 0.5)]
     reverse: f64,
-    /// Seed of the initial weights and of the batch order.
+    /// Seed of the initial weights (unless --init) and of the batch order (unless --batch-order).
     #[arg(long, default_value_t = 888)]
     seed: u64,
     /// Frames between training windows.

@@ -1,9 +1,11 @@
 //! The training loop: shuffled batches of 50 + 10 windows, random time reversal, Adam with L2
-//! weight decay (PyTorch `Adam(weight_decay)` semantics) and a cosine learning rate.
+//! weight decay (PyTorch `Adam(weight_decay)` semantics) and a cosine learning rate with an
+//! optional linear warm-up.
 //!
 //! Deterministic: the batch order, the reversal coins and (through [`crate::init`]) the initial
-//! weights all come from the seed; candle's CPU kernels are deterministic for a fixed thread
-//! count, so the same command gives the same weights.
+//! weights all come from the seed, unless a [`BatchPlan`] gives the batches and reversals
+//! ([`BatchOrder::Planned`]) or a weight file the initial weights; candle's CPU kernels are
+//! deterministic for a fixed thread count, so the same command gives the same weights.
 
 use std::fmt;
 use std::time::Instant;
@@ -52,18 +54,20 @@ pub struct TrainConfig {
     pub iters: usize,
     /// Windows per batch.
     pub batch: usize,
-    /// Learning rate at iteration 0.
+    /// Peak learning rate: at iteration 0, or at the end of the warm-up.
     pub lr_max: f64,
     /// Learning rate at the last iteration.
     pub lr_min: f64,
     /// Iterations over which the learning rate ramps up linearly to the cosine schedule (0 = none,
-    /// the paper's recipe). See [`cosine_lr`].
+    /// the paper's recipe). See [`learning_rate`].
     pub warmup: usize,
     /// L2 weight decay, added to the gradient.
     pub weight_decay: f32,
-    /// Seed of the initial weights, the batch order and the reversals.
+    /// Seed of the initial weights, the batch order and the reversals (of the initial weights only
+    /// with a [`BatchPlan`]).
     pub seed: u64,
-    /// Probability of reversing a 60-frame window in time.
+    /// Probability of reversing a 60-frame window in time (unused with a [`BatchPlan`], which gives
+    /// each reversal).
     pub reverse_p: f64,
     /// The motion loss terms.
     pub losses: LossConfig,
@@ -103,7 +107,7 @@ impl Default for TrainConfig {
 /// initialisation into ±1e-2 ones, and the loss jumps from 0.04 to 50–66 (giver track, seeds 3
 /// and 888) before it recovers. A 250-iteration warm-up avoids that jump and trains far better
 /// models (README, "Training and evaluation").
-pub fn cosine_lr(cfg: &TrainConfig, iteration: usize) -> f64 {
+pub fn learning_rate(cfg: &TrainConfig, iteration: usize) -> f64 {
     let progress = if cfg.iters > 1 { iteration as f64 / (cfg.iters - 1) as f64 } else { 1.0 };
     let cosine = cfg.lr_min + 0.5 * (cfg.lr_max - cfg.lr_min) * (1.0 + (std::f64::consts::PI * progress).cos());
     let ramp = if iteration < cfg.warmup { (iteration + 1) as f64 / cfg.warmup as f64 } else { 1.0 };
@@ -126,8 +130,8 @@ pub enum TrainError {
         /// Training windows (all of the other class).
         windows: usize,
     },
-    /// A [`BatchPlan`] that does not fit the run: too few iterations, or a window index beyond
-    /// the training windows.
+    /// A [`BatchPlan`] that does not fit the run: another batch size, too few iterations, or a
+    /// window index beyond the training windows (in any of its iterations).
     BatchPlan(String),
     /// The loss became NaN or infinite; training never continues past it.
     NonFinite {
@@ -408,7 +412,8 @@ impl BatchPlan {
         self.indices.len() / self.batch.max(1)
     }
 
-    /// Iteration `i`'s window indices and reversal flags (empty beyond the plan).
+    /// Iteration `i`'s window indices and reversal flags (empty beyond the plan, which
+    /// [`BatchPlan::check`] rules out before a run).
     fn iteration(&self, i: usize) -> (&[usize], &[bool]) {
         let range = (i * self.batch).min(self.indices.len())..((i + 1) * self.batch).min(self.indices.len());
         (&self.indices[range.clone()], &self.reversed[range])
@@ -418,7 +423,7 @@ impl BatchPlan {
     fn check(&self, cfg: &TrainConfig, windows: usize) -> Result<(), TrainError> {
         if self.batch != cfg.batch || self.iterations() < cfg.iters {
             return Err(TrainError::BatchPlan(format!(
-                "{} iterations of {} windows, the run needs {} of {}",
+                "the plan has {} iteration(s) of {} windows; the run needs {} iteration(s) of {}",
                 self.iterations(),
                 self.batch,
                 cfg.iters,
@@ -642,7 +647,7 @@ pub fn train(
             let terms = terms.iter().map(|(n, v)| format!("{n} = {v}")).collect::<Vec<_>>();
             return Err(TrainError::NonFinite { iteration, terms: terms.join(", ") });
         }
-        let lr = cosine_lr(cfg, iteration);
+        let lr = learning_rate(cfg, iteration);
         adam.step(&vars, &flat, lr)?;
         if history.terms.is_empty() {
             history.terms = terms.iter().map(|(n, _)| *n).collect();

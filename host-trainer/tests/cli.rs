@@ -64,6 +64,17 @@ fn train_eval_export_on_tiny_synthetic_data() {
     let common = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--iters", "2", "--batch", "4"];
     ok(&[&["train"], &common[..], &["--quiet", "--stride", "20", "-o", s(&predictor)]].concat());
     ok(&[&["train"], &common[..], &["--classifier", "--quiet", "--stride", "20", "-o", s(&classifier)]].concat());
+    // A planned batch order (2 iterations × 4 windows: u32 indices, then reversal bytes) with a warm-up; a file of
+    // the wrong length is refused, naming it.
+    let (order, bad_order) = (dir.path("order.bin"), dir.path("bad-order.bin"));
+    let iteration = |first: u32| [first, first + 1, first + 2, first + 3].map(u32::to_le_bytes).concat();
+    std::fs::write(&order, [iteration(0), vec![0, 1, 0, 1], iteration(2), vec![1, 1, 0, 0]].concat()).unwrap();
+    std::fs::write(&bad_order, [0u8; 19]).unwrap();
+    let planned_weights = dir.path("planned.imw");
+    let planned = ["--warmup", "2", "--quiet", "--stride", "20", "-o", s(&planned_weights), "--batch-order"];
+    ok(&[&["train"], &common[..], &planned[..], &[s(&order)]].concat());
+    let err = fails(&[&["train"], &common[..], &planned[..], &[s(&bad_order)]].concat());
+    assert!(err.contains("bad-order.bin: 19 bytes is not a whole number of iterations of 4 windows"), "{err}");
     let table = ok(&[
         "eval",
         "--synthetic",

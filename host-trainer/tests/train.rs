@@ -7,7 +7,8 @@ use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows}
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model::{Classifier, Predictor, block};
 use intentmotion_trainer::train::{
-    Adam, BatchOrder, BatchPlan, BatchPlanError, TrainConfig, TrainError, cosine_lr, train_classifier, train_predictor,
+    Adam, BatchOrder, BatchPlan, BatchPlanError, TrainConfig, TrainError, learning_rate, train_classifier,
+    train_predictor,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -187,19 +188,19 @@ fn adam_matches_a_hand_computed_pytorch_step() {
 #[test]
 fn cosine_schedule_runs_from_max_to_min() {
     let cfg = TrainConfig { iters: 101, ..TrainConfig::default() };
-    assert!((cosine_lr(&cfg, 0) - 1e-2).abs() < 1e-12);
-    assert!((cosine_lr(&cfg, 50) - (1e-5 + 0.5 * (1e-2 - 1e-5))).abs() < 1e-12);
-    assert!((cosine_lr(&cfg, 100) - 1e-5).abs() < 1e-12);
+    assert!((learning_rate(&cfg, 0) - 1e-2).abs() < 1e-12);
+    assert!((learning_rate(&cfg, 50) - (1e-5 + 0.5 * (1e-2 - 1e-5))).abs() < 1e-12);
+    assert!((learning_rate(&cfg, 100) - 1e-5).abs() < 1e-12);
 }
 
 #[test]
 fn warmup_ramps_linearly_into_the_cosine_schedule() {
     let plain = TrainConfig { iters: 101, ..TrainConfig::default() };
     let warm = TrainConfig { warmup: 10, ..plain };
-    assert!((cosine_lr(&warm, 0) - 0.1 * cosine_lr(&plain, 0)).abs() < 1e-12);
-    assert!((cosine_lr(&warm, 4) - 0.5 * cosine_lr(&plain, 4)).abs() < 1e-12);
+    assert!((learning_rate(&warm, 0) - 0.1 * learning_rate(&plain, 0)).abs() < 1e-12);
+    assert!((learning_rate(&warm, 4) - 0.5 * learning_rate(&plain, 4)).abs() < 1e-12);
     for iteration in [9, 10, 50, 100] {
-        assert_eq!(cosine_lr(&warm, iteration), cosine_lr(&plain, iteration), "iteration {iteration}");
+        assert_eq!(learning_rate(&warm, iteration), learning_rate(&plain, iteration), "iteration {iteration}");
     }
 }
 
@@ -246,13 +247,17 @@ fn a_batch_plan_decides_the_batches_and_is_checked() {
     let base = plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 3], &[1, 0])]);
     let (a, b) = (run(&base).unwrap(), run(&base).unwrap());
     assert_eq!(a.weights, b.weights, "same plan, different weights");
-    let other_window = run(&plan_bytes(&[(&[0, 4], &[0, 1]), (&[2, 3], &[1, 0])])).unwrap();
-    let other_flag = run(&plan_bytes(&[(&[0, 1], &[0, 0]), (&[2, 3], &[1, 0])])).unwrap();
+    // Changes in the last iteration only: each iteration must read its own record.
+    let other_window = run(&plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 4], &[1, 0])])).unwrap();
+    let other_flag = run(&plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 3], &[1, 1])])).unwrap();
     assert_ne!(a.weights, other_window.weights, "the plan's windows were not used");
     assert_ne!(a.weights, other_flag.weights, "the plan's reversal flags were not used");
 
     let too_short = run(&plan_bytes(&[(&[0, 1], &[0, 1])])).err().map(|e| e.to_string()).unwrap_or_default();
-    assert!(too_short.contains("1 iterations of 2 windows, the run needs 2 of 2"), "{too_short}");
+    assert!(
+        too_short.contains("the plan has 1 iteration(s) of 2 windows; the run needs 2 iteration(s) of 2"),
+        "{too_short}"
+    );
     let beyond = run(&plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 1_000_000], &[1, 0])]));
     let beyond = beyond.err().map(|e| e.to_string()).unwrap_or_default();
     assert!(beyond.contains("window index 1000000, but there are"), "{beyond}");

@@ -7,6 +7,8 @@ frame-to-frame velocities over the 10 predicted frames), Adam (L2 weight decay 1
 `Adam(weight_decay)`), cosine learning rate 1e-2 -> 1e-5 over the run, batch 256, reversal flags
 taken from the batch order file. The temporal layers have no bias here: LayerNorm over the features
 cancels a bias that is constant over the features, so the trainer and core omit it too.
+The trainer must run with its defaults for everything this script fixes: `--recipe simlpe`, no
+`--warmup`, the default `--lr`, `--lr-min`, `--weight-decay`, `--batch` and `--stride 1`.
 
 Needs numpy and torch (CPU). It is not part of the test suite: run it by hand, e.g. on the giver
 track of ../shared/datasets/dhd-handover (see the README, "Same batches as PyTorch"):
@@ -69,10 +71,16 @@ def training_windows(data, folds_file, test_fold):
 def read_weights(path):
     """A siMLPe (kind 1) f32 weight file -> tensors in the file's (input-major) layout."""
     raw = Path(path).read_bytes()
-    magic, _, kind, storage, *rest = HEADER.unpack_from(raw)
-    if magic != b"IMWF" or kind != KIND_SIMLPE or storage != STORAGE_F32:
-        sys.exit(f"{path}: not an f32 siMLPe weight file (intentmotion init --kind predictor-no-intention)")
-    values = np.frombuffer(raw, "<f4", offset=HEADER.size)
+    if len(raw) < HEADER.size:
+        sys.exit(f"{path}: too short for a weight file")
+    magic, version, kind, storage, *fields = HEADER.unpack_from(raw)
+    dims, length, crc = tuple(fields[:8]), fields[8], fields[9]
+    payload = raw[HEADER.size:]
+    if (magic, version, kind, storage, dims) != (b"IMWF", 1, KIND_SIMLPE, STORAGE_F32, DIMS):
+        sys.exit(f"{path}: not a version-1 f32 siMLPe weight file (intentmotion init --kind predictor-no-intention)")
+    if length != len(payload) or crc != zlib.crc32(payload):
+        sys.exit(f"{path}: payload length or CRC-32 does not match the header")
+    values = np.frombuffer(payload, "<f4")
     shapes = [(FEATURES, FEATURES), (FEATURES,)]
     shapes += [(FRAMES_IN, FRAMES_IN), (FEATURES,), (FEATURES,)] * BLOCKS
     shapes += [(FEATURES, FEATURES), (FEATURES,)]
@@ -143,9 +151,14 @@ def train_command(args):
     torch.set_num_threads(args.threads)
     frames, starts = training_windows(args.data, args.folds, args.test_fold)
     params = [p.requires_grad_() for p in read_weights(args.init)]
-    order = np.fromfile(args.batch_order, "u1").reshape(-1, 5 * args.batch)
+    order = np.fromfile(args.batch_order, "u1")
+    if len(order) % (5 * args.batch) != 0:
+        sys.exit(f"{args.batch_order}: {len(order)} bytes is not a whole number of {args.batch}-window iterations")
+    order = order.reshape(-1, 5 * args.batch)
     if len(order) < args.iters:
         sys.exit(f"{args.batch_order}: {len(order)} iterations, the run needs {args.iters}")
+    if order[:, 4 * args.batch:].max() > 1 or order[:, :4 * args.batch].copy().view("<u4").max() >= len(starts):
+        sys.exit(f"{args.batch_order}: a reversal flag other than 0/1, or a window index beyond {len(starts)}")
     dct = dct_matrix(FRAMES_IN)
     idct = dct.t().contiguous()
     opt = torch.optim.Adam(params, lr=1e-2, weight_decay=1e-4)
@@ -177,7 +190,7 @@ def compare_command(args):
     ours, theirs = ours[:n], theirs[:n]
     same = np.abs(ours - theirs) <= 1e-5 * np.abs(theirs)
     first_apart = int(np.argmin(same)) if not same.all() else n
-    print(f"{n} iterations; losses equal within 1e-5 (relative) up to iteration {first_apart}")
+    print(f"{n} iterations; the first whose losses differ by more than 1e-5 (relative): {first_apart}")
     for lo in range(0, n, max(n // 10, 1)):
         hi = min(lo + max(n // 10, 1), n)
         print(f"iterations {lo:5d}-{hi - 1:5d}: mean loss ours {ours[lo:hi].mean():.5f}, "
