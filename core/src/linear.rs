@@ -56,8 +56,8 @@ pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
 
 /// [`matmul`] with an explicit tiling and `STEPS` inputs per loop iteration: `TR × TC` tiles,
 /// then the remaining rows in tiles of 4, 2 and 1 (wider on the Cortex-M4F, see `leftover_cols`)
-/// and the remaining columns in tiles of 8, 4, 2 and 1. Every tiling computes every output with the same sum in the same order, so all
-/// tilings give bit-identical results (tested).
+/// and the remaining columns in tiles of 8, 4, 2 and 1. Every tiling computes every output with
+/// the same sum in the same order, so all tilings give bit-identical results (tested).
 #[inline]
 pub fn matmul_tiled<
     E: Element,

@@ -89,8 +89,8 @@ const NORM_ROWS: usize = 3;
 
 /// Columns normalised together (see [`NORM_ROWS`]). Per Cortex-M4F predictor forward, measured
 /// as rows × columns (after the folded DCT, before the square root): 9 × 1 (the earlier layout)
-/// 6,018,410 instructions, 9 × 2 5,993,306, 9 × 10 5,997,002, 3 × 2 6,000,602, 3 × 5 5,986,730, **3 × 10 5,971,658**, 3 × 25 6,135,770,
-/// 1 × 10 6,095,594. A 3 × 10 tile's 30 values lie within `vldr`'s ±1020-byte offsets of one
+/// 6,018,410 instructions, 9 × 2 5,993,306, 9 × 10 5,997,002, 3 × 2 6,000,602, 3 × 5 5,986,730,
+/// **3 × 10 5,971,658**, 3 × 25 6,135,770, 1 × 10 6,095,594. A 3 × 10 tile's 30 values lie within `vldr`'s ±1020-byte offsets of one
 /// address, where 9 rows (1,600 bytes) need extra address registers. On hosts a row's 50
 /// columns are vectorised: 112 µs per forward with 3 × 50, 155 µs with 3 × 10 (one bench run).
 const NORM_COLUMNS: usize = if cfg!(target_arch = "arm") { 10 } else { FRAMES_IN };
