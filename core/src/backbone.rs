@@ -15,9 +15,9 @@
 //! inverse DCT (over time) to the result. The two act on different axes, so they commute:
 //!
 //! ```text
-//! motion:  z · IDCT_COLS        [27][10]  idct_features   (IDCT rows 0..10 of z)
-//!          transpose            [10][27]  idct_frames
-//!          fc_out W (each row)  [10][27]  + bias · IDCT_ROW_SUMS[t] + last observed frame
+//! motion:  z · IDCT_COLS        [27][H]   (IDCT rows 0..H of z; H = 10, or 25 one-shot)
+//!          transpose            [H][27]
+//!          fc_out W (each row)  [H][27]   + bias · IDCT_ROW_SUMS[t] + last observed frame
 //! pooled:  mean of z[.][0..10]  [27]      (DCT rows 0..10, as the classifier reads them)
 //!          fc_out (W, bias)     [27]
 //! ```
@@ -26,14 +26,14 @@
 //! multiply-adds per forward. Only the rounding differs from the reference order (the parity
 //! tests bound it against the float64 reference).
 
-use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS, coefficient_of_row, folded_dct};
+use crate::dct::{coefficient_of_row, folded_dct};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
 use crate::weights::Backbone;
 
-/// Caller-owned working memory of one forward pass (23.8 KB; reused, never initialised per call).
+/// Caller-owned working memory of one forward pass (21.6 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
 pub struct Scratch {
     /// `[50][27]`: DCT of the window, rows in the order of [`coefficient_of_row`].
@@ -44,10 +44,6 @@ pub struct Scratch {
     feature_major: [[f32; FRAMES_IN]; FEATURES],
     /// `[27][50]`: one temporal layer's output.
     temporal: [[f32; FRAMES_IN]; FEATURES],
-    /// `[27][10]`: IDCT rows 0..10 of `z`.
-    idct_features: [[f32; FRAMES_OUT]; FEATURES],
-    /// `[10][27]`: the same, frame-major.
-    idct_frames: [Frame; FRAMES_OUT],
 }
 
 impl Scratch {
@@ -58,8 +54,6 @@ impl Scratch {
             spare: [[0.0; FEATURES]; FRAMES_IN],
             feature_major: [[0.0; FRAMES_IN]; FEATURES],
             temporal: [[0.0; FRAMES_IN]; FEATURES],
-            idct_features: [[0.0; FRAMES_OUT]; FEATURES],
-            idct_frames: [[0.0; FEATURES]; FRAMES_OUT],
         }
     }
 }
@@ -85,21 +79,30 @@ impl<E: Element> Backbone<E> {
             }
         }
         for block in &self.blocks {
-            block.temporal.apply(feature_major, temporal);
+            block.temporal.apply_temporal(feature_major, temporal);
             add_layer_norm(feature_major, temporal, &block.alpha, &block.beta);
         }
     }
 
-    /// The 10 predicted frames from the `z` left in `scratch` by [`Backbone::forward`]: rows
-    /// 0..10 of IDCT(fc_out(z)), plus the last frame of `frames`.
-    pub(crate) fn motion(&self, frames: &[Frame; FRAMES_IN], scratch: &mut Scratch) -> [Frame; FRAMES_OUT] {
-        let Scratch { feature_major, idct_features, idct_frames, .. } = scratch;
-        matmul(feature_major, &IDCT_COLS, idct_features);
-        transpose(idct_features, idct_frames, |row| row);
-        let mut out = [[0.0; FEATURES]; FRAMES_OUT];
-        self.fc_out.matrix.apply(idct_frames, &mut out);
+    /// The `H` predicted frames from the `z` left in `scratch` by [`Backbone::forward`]: rows
+    /// 0..H of IDCT(fc_out(z)), plus the last frame of `frames`. `idct_cols` and `row_sums` are
+    /// [`crate::dct::IDCT_COLS`] and [`crate::dct::IDCT_ROW_SUMS`] (H = 10) or their one-shot
+    /// twins (H = 25). Its buffers (2 × H × 108 bytes) live on the stack.
+    pub(crate) fn motion<const H: usize>(
+        &self,
+        frames: &[Frame; FRAMES_IN],
+        scratch: &Scratch,
+        idct_cols: &[[f32; H]; FRAMES_IN],
+        row_sums: &[f32; H],
+    ) -> [Frame; H] {
+        let mut idct_features = [[0.0f32; H]; FEATURES];
+        matmul(&scratch.feature_major, idct_cols, &mut idct_features);
+        let mut idct_frames = [[0.0f32; FEATURES]; H];
+        transpose(&idct_features, &mut idct_frames, |row| row);
+        let mut out = [[0.0; FEATURES]; H];
+        self.fc_out.matrix.apply(&idct_frames, &mut out);
         let last = frames.last().unwrap_or(&[0.0; FEATURES]);
-        for (row, &bias_weight) in out.iter_mut().zip(&IDCT_ROW_SUMS) {
+        for (row, &bias_weight) in out.iter_mut().zip(row_sums) {
             for ((value, &bias), &offset) in row.iter_mut().zip(&self.fc_out.bias).zip(last) {
                 *value = (*value + bias_weight * bias) + offset;
             }

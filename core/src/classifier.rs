@@ -6,13 +6,14 @@
 //! 27 → 128 → ReLU → 64 → ReLU → 2      → logits      [2]
 //! argmax (tie → label 0)               → Intention
 //! ```
-//! Over a rollout (3 forwards) the reported intention is the mode of the 3 step labels.
+//! Over a rollout (3 steps of 10 frames) the reported intention is the mode of the 3 step labels.
 
 use crate::backbone::Scratch;
-use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, INTENTIONS, ROLLOUT_FRAMES, ROLLOUT_STEPS};
+use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS};
+use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
 use crate::predictor::{RolloutScratch, rollout};
-use crate::weights::{ClassifierWeights, Head, PredictorWeights};
+use crate::weights::{ClassifierWeights, Head, Horizon, PredictorWeights};
 use crate::window::{Intention, Window};
 
 /// One classification.
@@ -48,25 +49,37 @@ impl<E: Element> ClassifierWeights<E> {
         scratch: &mut Scratch,
     ) -> (Classification, [Frame; FRAMES_OUT]) {
         let class = self.classify_frames(window.frames(), scratch);
-        (class, self.backbone.motion(window.frames(), scratch))
+        (class, self.backbone.motion(window.frames(), scratch, &IDCT_COLS, &IDCT_ROW_SUMS))
     }
 
     /// The paper's pipeline: at each of the 3 steps the classifier labels the current window and
-    /// `predictor` predicts the next 10 frames with that label.
+    /// `predictor` predicts the next 10 frames with that label. A one-shot predictor predicts all
+    /// 25 frames at the first step, with the observed window's label; steps 2 and 3 label the
+    /// windows that end 10 and 20 frames into that prediction.
     pub fn rollout_with<P: Element>(
         &self,
         predictor: &PredictorWeights<P>,
         window: &Window,
         scratch: &mut RolloutScratch,
     ) -> LabelledRollout {
+        let mut one_shot: Option<[Frame; ONE_SHOT_FRAMES]> = None;
+        let mut step = 0usize;
         self.labelled_rollout(window, scratch, |frames, intention, forward| {
-            predictor.forward_frames(frames, intention, forward)
+            let first = step.saturating_mul(FRAMES_OUT);
+            step = step.saturating_add(1);
+            if predictor.horizon != Horizon::OneShot {
+                return predictor.forward_frames(frames, intention, forward);
+            }
+            let all = one_shot.get_or_insert_with(|| predictor.one_shot(frames, intention, forward));
+            core::array::from_fn(|t| all.get(first.saturating_add(t)).copied().unwrap_or([0.0; FEATURES]))
         })
     }
 
     /// The classifier network rolled out on its own motion output, labelling each step.
     pub fn self_rollout(&self, window: &Window, scratch: &mut RolloutScratch) -> LabelledRollout {
-        self.labelled_rollout(window, scratch, |frames, _, forward| self.backbone.motion(frames, forward))
+        self.labelled_rollout(window, scratch, |frames, _, forward| {
+            self.backbone.motion(frames, forward, &IDCT_COLS, &IDCT_ROW_SUMS)
+        })
     }
 
     fn labelled_rollout(

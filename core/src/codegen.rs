@@ -15,10 +15,10 @@ use crate::weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights}
 /// # Errors
 /// The writer's.
 pub fn write_predictor<E: Element>(out: &mut impl Write, krate: &str, weights: &PredictorWeights<E>) -> fmt::Result {
-    let PredictorWeights { backbone, embedding, conditioned } = weights;
+    let PredictorWeights { backbone, embedding, conditioned, horizon } = weights;
     write!(out, "{krate}::PredictorWeights {{ backbone: ")?;
     write_backbone(out, krate, backbone)?;
-    write!(out, ", embedding: {embedding:?}, conditioned: {conditioned} }}")
+    write!(out, ", embedding: {embedding:?}, conditioned: {conditioned}, horizon: {krate}::Horizon::{horizon:?} }}")
 }
 
 /// Writes `weights` as a Rust expression; `krate` is the path of this crate in the generated code.
@@ -69,8 +69,8 @@ fn write_matrix<E: Element, const IN: usize, const OUT: usize>(
     krate: &str,
     matrix: &Matrix<E, IN, OUT>,
 ) -> fmt::Result {
-    let Matrix { weight, scales } = matrix;
-    write!(out, "{krate}::Matrix {{ weight: {weight:?}, scales: {scales:?} }}")
+    let Matrix { weight, scales, shifts } = matrix;
+    write!(out, "{krate}::Matrix {{ weight: {weight:?}, scales: {scales:?}, shifts: {shifts:?} }}")
 }
 
 #[cfg(test)]
@@ -79,9 +79,9 @@ mod tests {
 
     #[test]
     fn floats_are_written_in_round_trip_form() {
-        let m = Matrix::<f32, 1, 3> { weight: [[1e-8, -0.1, 3.0]], scales: () };
+        let m = Matrix::<f32, 1, 3> { weight: [[1e-8, -0.1, 3.0]], scales: (), shifts: () };
         let mut s = String::new();
         write_matrix(&mut s, "k", &m).unwrap();
-        assert_eq!(s, "k::Matrix { weight: [[1e-8, -0.1, 3.0]], scales: () }");
+        assert_eq!(s, "k::Matrix { weight: [[1e-8, -0.1, 3.0]], scales: (), shifts: () }");
     }
 }

@@ -9,7 +9,7 @@
 //! rows of the inverse are ever used (the model keeps 10 of the 50 reconstructed frames), so only
 //! those are stored, input-major (as the product kernel takes its right operand), in [`IDCT_COLS`].
 
-use crate::dims::{FRAMES_IN, FRAMES_OUT};
+use crate::dims::{FRAMES_IN, FRAMES_OUT, ONE_SHOT_FRAMES};
 use crate::linear::matmul;
 
 include!(concat!(env!("OUT_DIR"), "/dct_table.rs"));
@@ -73,6 +73,12 @@ pub static IDCT_COLS: [[f32; FRAMES_OUT]; FRAMES_IN] = dct_block(0, 1);
 /// vector that is the same in every row (fc_out's bias) at frame `t`.
 pub static IDCT_ROW_SUMS: [f32; FRAMES_OUT] = idct_row_sums();
 
+/// Rows `0..25` of the inverse DCT, transposed, for one-shot predictors: `[50][25]`.
+pub static IDCT_COLS_ONE_SHOT: [[f32; ONE_SHOT_FRAMES]; FRAMES_IN] = dct_block(0, 1);
+
+/// [`IDCT_ROW_SUMS`] of rows `0..25`.
+pub static IDCT_ROW_SUMS_ONE_SHOT: [f32; ONE_SHOT_FRAMES] = idct_row_sums();
+
 /// `block[j][n] = DCT[first + stride · j][n]`, `j < ROWS`, `n < COLS`: a block of the DCT's rows
 /// and leading columns, as the folded halves and the used IDCT rows take it.
 #[allow(
@@ -99,10 +105,10 @@ const fn dct_block<const ROWS: usize, const COLS: usize>(first: usize, stride: u
     clippy::arithmetic_side_effects,
     reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
 )]
-const fn idct_row_sums() -> [f32; FRAMES_OUT] {
-    let mut sums = [0.0; FRAMES_OUT];
+const fn idct_row_sums<const N: usize>() -> [f32; N] {
+    let mut sums = [0.0; N];
     let mut t = 0;
-    while t < FRAMES_OUT {
+    while t < N {
         let mut sum = DCT[0][t];
         let mut k = 1;
         while k < FRAMES_IN {
@@ -172,15 +178,21 @@ mod tests {
             for t in 0..FRAMES_OUT {
                 assert_eq!(IDCT_COLS[k][t].to_bits(), DCT[k][t].to_bits());
             }
+            for t in 0..ONE_SHOT_FRAMES {
+                assert_eq!(IDCT_COLS_ONE_SHOT[k][t].to_bits(), DCT[k][t].to_bits());
+            }
         }
     }
 
     /// A constant coefficient vector `c` reconstructs to `c · IDCT_ROW_SUMS[t]` at frame `t`.
     #[test]
     fn idct_row_sums_reconstruct_a_constant_coefficient_vector() {
-        for t in 0..FRAMES_OUT {
+        for t in 0..ONE_SHOT_FRAMES {
             let exact: f64 = (0..FRAMES_IN).map(|k| f64::from(DCT[k][t])).sum();
-            assert!((f64::from(IDCT_ROW_SUMS[t]) - exact).abs() < 1e-6, "frame {t}");
+            assert!((f64::from(IDCT_ROW_SUMS_ONE_SHOT[t]) - exact).abs() < 1e-6, "frame {t}");
+            if t < FRAMES_OUT {
+                assert_eq!(IDCT_ROW_SUMS[t].to_bits(), IDCT_ROW_SUMS_ONE_SHOT[t].to_bits());
+            }
         }
     }
 }

@@ -8,6 +8,8 @@ pub const FRAMES_OUT: usize = 10;
 pub const ROLLOUT_STEPS: usize = 3;
 /// Frames a rollout reports (of the `ROLLOUT_STEPS * FRAMES_OUT` it computes).
 pub const ROLLOUT_FRAMES: usize = 25;
+/// Frames a one-shot predictor predicts in one forward pass (IDCT rows `0..25`): as many as a rollout reports.
+pub const ONE_SHOT_FRAMES: usize = ROLLOUT_FRAMES;
 /// Upper-body keypoints: nose, L/R shoulder, L/R elbow, L/R wrist, L/R hip.
 pub const JOINTS: usize = 9;
 /// Values per frame: `3 * joint + axis`, metres.

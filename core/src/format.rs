@@ -6,10 +6,10 @@
 //! ```text
 //! offset  size  field
 //!  0      4     magic "IMWF"
-//!  4      2     version (1), u16 LE
+//!  4      2     version (2), u16 LE; version 1 (the same layout without int8 shifts) is read for f32
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
-//!  7      1     storage: 0 f32, 1 int8 with one f32 scale per output channel
-//!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10, features 27, blocks 48,
+//!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel and one shift per input row
+//!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48,
 //!               intentions 2, head_hidden1 128, head_hidden2 64, rollout_frames 25
 //! 24      4     payload length in bytes, u32 LE
 //! 28      4     CRC-32 (IEEE) of the payload, u32 LE
@@ -19,20 +19,26 @@
 //! 48 × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
 //! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
 //! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
-//! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements. Every f32 and scale must be
-//! finite and scales non-negative.
+//! storage its `OUT` bf16 scales (u16 LE) and then its `IN` input-row shifts (u8, at most
+//! [`MAX_SHIFT`]) follow its `i8` elements. Every f32 and scale must be finite and scales
+//! non-negative.
 
 use core::fmt;
 
-use crate::dims::{BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ROLLOUT_FRAMES};
-use crate::element::Element;
+use crate::dims::{
+    BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES,
+};
+use crate::element::{Element, MAX_SHIFT};
+pub use crate::element::{Storage, TensorVisitor};
 use crate::linear::{Linear, Matrix};
-use crate::weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights};
+use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, PredictorWeights};
 
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
+/// The earlier version, still read for f32 files (their layout did not change).
+pub const VERSION_F32_ONLY: u16 = 1;
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 32;
 /// The dims every file must carry, in header order.
@@ -59,16 +65,6 @@ pub enum ModelKind {
     Classifier = 2,
 }
 
-/// How the weight elements are stored.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum Storage {
-    /// 4-byte floats.
-    F32 = 0,
-    /// Symmetric int8 with one f32 scale per output channel.
-    Int8 = 1,
-}
-
 /// A parsed and checked header.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Header {
@@ -76,6 +72,8 @@ pub struct Header {
     pub kind: ModelKind,
     /// How its weights are stored.
     pub storage: Storage,
+    /// The frames one forward pass predicts (`frames_out`: 10, or 25 for a one-shot predictor).
+    pub horizon: Horizon,
     /// Payload bytes.
     pub payload_len: u32,
     /// CRC-32 of the payload.
@@ -157,6 +155,13 @@ pub enum FormatError {
         /// Byte offset of the value in the file.
         offset: usize,
     },
+    /// An int8 input-row shift above [`MAX_SHIFT`].
+    BadShift {
+        /// Byte offset of the shift in the file.
+        offset: usize,
+        /// The shift.
+        found: u8,
+    },
 }
 
 impl fmt::Display for FormatError {
@@ -187,6 +192,9 @@ impl fmt::Display for FormatError {
             Self::Truncated => write!(f, "payload ends before the last tensor"),
             Self::TrailingBytes { count } => write!(f, "{count} bytes left after the last tensor"),
             Self::NonFinite { offset } => write!(f, "weight at byte {offset} is not finite"),
+            Self::BadShift { offset, found } => {
+                write!(f, "int8 shift {found} at byte {offset} is above the largest, {MAX_SHIFT}")
+            }
         }
     }
 }
@@ -205,7 +213,8 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         return Err(FormatError::BadMagic);
     }
     let version = u16_at(4);
-    if version != VERSION {
+    let storage_byte = head.get(7).copied().unwrap_or(u8::MAX);
+    if version != VERSION && !(version == VERSION_F32_ONLY && storage_byte == Storage::F32 as u8) {
         return Err(FormatError::UnsupportedVersion { found: version });
     }
     let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
@@ -215,15 +224,19 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         2 => ModelKind::Classifier,
         found => return Err(FormatError::UnknownKind { found }),
     };
-    let storage = match head.get(7).copied().unwrap_or(u8::MAX) {
+    let storage = match storage_byte {
         0 => Storage::F32,
         1 => Storage::Int8,
         found => return Err(FormatError::UnknownStorage { found }),
     };
     let (dims, _) = head.get(8..24).unwrap_or_default().as_chunks::<2>();
+    let mut horizon = Horizon::Rollout;
     for (&(field, expected), &bytes) in DIMS.iter().zip(dims) {
         let found = u16::from_le_bytes(bytes);
-        if usize::from(found) != expected {
+        let one_shot = field == "frames_out" && kind != ModelKind::Classifier && usize::from(found) == ONE_SHOT_FRAMES;
+        if one_shot {
+            horizon = Horizon::OneShot;
+        } else if usize::from(found) != expected {
             return Err(FormatError::DimensionMismatch { field, expected: expected as u16, found });
         }
     }
@@ -236,7 +249,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     if computed != checksum {
         return Err(FormatError::ChecksumMismatch { expected: checksum, computed });
     }
-    Ok(Header { kind, storage, payload_len, checksum })
+    Ok(Header { kind, storage, horizon, payload_len, checksum })
 }
 
 /// Fills `weights` from a predictor weight file (with or without intention embedding).
@@ -255,6 +268,7 @@ pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E
     };
     check_storage::<E>(header.storage)?;
     weights.conditioned = conditioned;
+    weights.horizon = header.horizon;
     if !conditioned {
         weights.embedding = [[0.0; FEATURES]; INTENTIONS];
     }
@@ -292,25 +306,6 @@ fn read_payload(
     }
 }
 
-/// Visits every tensor of a model, in file order; reading and writing are two visitors.
-pub trait TensorVisitor {
-    /// One f32 tensor, flattened row-major.
-    ///
-    /// # Errors
-    /// The visitor's own (truncated input, non-finite value).
-    fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError>;
-    /// One i8 tensor, flattened row-major.
-    ///
-    /// # Errors
-    /// The visitor's own (truncated input).
-    fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError>;
-    /// One tensor of bf16 scales (as bits).
-    ///
-    /// # Errors
-    /// The visitor's own (truncated input, negative or non-finite scale).
-    fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError>;
-}
-
 struct PayloadReader<'a> {
     bytes: &'a [u8],
     pos: usize,
@@ -326,6 +321,8 @@ impl PayloadReader<'_> {
 }
 
 impl TensorVisitor for PayloadReader<'_> {
+    type Error = FormatError;
+
     fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
         let start = self.pos;
         let chunk = self.take(values.len().checked_mul(4).ok_or(FormatError::Truncated)?)?;
@@ -362,16 +359,28 @@ impl TensorVisitor for PayloadReader<'_> {
         }
         Ok(())
     }
+
+    fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
+        let start = self.pos;
+        let chunk = self.take(values.len())?;
+        for (i, (value, &byte)) in values.iter_mut().zip(chunk).enumerate() {
+            if byte > MAX_SHIFT {
+                return Err(FormatError::BadShift { offset: start.saturating_add(i), found: byte });
+            }
+            *value = byte;
+        }
+        Ok(())
+    }
 }
 
 impl<E: Element, const IN: usize, const OUT: usize> Matrix<E, IN, OUT> {
-    fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
-        E::visit(self.weight.as_flattened_mut(), &mut self.scales, v)
+    fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), V::Error> {
+        E::visit::<V, IN, OUT>(self.weight.as_flattened_mut(), &mut self.scales, &mut self.shifts, v)
     }
 }
 
 impl<E: Element, const IN: usize, const OUT: usize> Linear<E, IN, OUT> {
-    fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
+    fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), V::Error> {
         self.matrix.visit(v)?;
         v.f32s(&mut self.bias)
     }
@@ -382,8 +391,8 @@ impl<E: Element> Backbone<E> {
     fn visit<V: TensorVisitor>(
         &mut self,
         v: &mut V,
-        between: impl FnOnce(&mut V) -> Result<(), FormatError>,
-    ) -> Result<(), FormatError> {
+        between: impl FnOnce(&mut V) -> Result<(), V::Error>,
+    ) -> Result<(), V::Error> {
         self.fc_in.visit(v)?;
         between(v)?;
         for Block { temporal, alpha, beta } in &mut self.blocks {
@@ -400,8 +409,8 @@ impl<E: Element> PredictorWeights<E> {
     ///
     /// # Errors
     /// The visitor's.
-    pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
-        let Self { backbone, embedding, conditioned } = self;
+    pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), V::Error> {
+        let Self { backbone, embedding, conditioned, .. } = self;
         backbone.visit(v, |v| if *conditioned { v.f32s(embedding.as_flattened_mut()) } else { Ok(()) })
     }
 
@@ -416,7 +425,7 @@ impl<E: Element> ClassifierWeights<E> {
     ///
     /// # Errors
     /// The visitor's.
-    pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), FormatError> {
+    pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), V::Error> {
         let Self { backbone, head: Head { hidden1, hidden2, logits } } = self;
         backbone.visit(v, |_| Ok(()))?;
         hidden1.visit(v)?;
@@ -462,13 +471,15 @@ mod write {
     use std::boxed::Box;
     use std::vec::Vec;
 
-    use super::{DIMS, FormatError, HEADER_LEN, MAGIC, ModelKind, TensorVisitor, VERSION, crc32};
+    use super::{DIMS, FormatError, HEADER_LEN, Horizon, MAGIC, ModelKind, TensorVisitor, VERSION, crc32};
     use crate::element::Element;
     use crate::weights::{ClassifierWeights, PredictorWeights};
 
     struct PayloadWriter(Vec<u8>);
 
     impl TensorVisitor for PayloadWriter {
+        type Error = FormatError;
+
         fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
             self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
             Ok(())
@@ -483,15 +494,21 @@ mod write {
             self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
             Ok(())
         }
+
+        fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
+            self.0.extend_from_slice(values);
+            Ok(())
+        }
     }
 
-    fn file<E: Element>(kind: ModelKind, payload: &[u8]) -> Vec<u8> {
+    fn file<E: Element>(kind: ModelKind, horizon: Horizon, payload: &[u8]) -> Vec<u8> {
         let mut out = Vec::with_capacity(HEADER_LEN.saturating_add(payload.len()));
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&VERSION.to_le_bytes());
         out.push(kind as u8);
         out.push(E::STORAGE as u8);
-        for (_, dim) in DIMS {
+        for (field, dim) in DIMS {
+            let dim = if field == "frames_out" { horizon.frames() } else { dim };
             out.extend_from_slice(&(dim as u16).to_le_bytes());
         }
         out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
@@ -512,7 +529,7 @@ mod write {
         pub fn to_weight_file(&self) -> Vec<u8> {
             // The visitor walk takes `&mut`; the writer only reads, so it walks a copy.
             let mut copy = Box::new(self.clone());
-            file::<E>(self.kind(), &payload(|w| copy.visit(w)))
+            file::<E>(self.kind(), self.horizon, &payload(|w| copy.visit(w)))
         }
     }
 
@@ -520,7 +537,7 @@ mod write {
         /// The weight file of this classifier.
         pub fn to_weight_file(&self) -> Vec<u8> {
             let mut copy = Box::new(self.clone());
-            file::<E>(ModelKind::Classifier, &payload(|w| copy.visit(w)))
+            file::<E>(ModelKind::Classifier, Horizon::Rollout, &payload(|w| copy.visit(w)))
         }
     }
 }
@@ -536,6 +553,8 @@ mod tests {
     struct Fill(u32);
 
     impl TensorVisitor for Fill {
+        type Error = FormatError;
+
         fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
             for v in values {
                 self.0 = self.0.wrapping_mul(1_103_515_245).wrapping_add(12_345);
@@ -549,6 +568,10 @@ mod tests {
         }
         fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
             values.iter_mut().enumerate().for_each(|(i, v)| *v = 0x3C00 + (i % 64) as u16);
+            Ok(())
+        }
+        fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
+            values.iter_mut().enumerate().for_each(|(i, v)| *v = (i % 8) as u8);
             Ok(())
         }
     }
@@ -682,9 +705,18 @@ mod tests {
     #[test]
     fn wrong_version_kind_and_storage_are_named() {
         let mut f = Fixture::new();
-        let mut v2 = f.file.clone();
-        v2[4..6].copy_from_slice(&2u16.to_le_bytes());
-        f.rejects(&v2, FormatError::UnsupportedVersion { found: 2 });
+        let mut v3 = f.file.clone();
+        v3[4..6].copy_from_slice(&3u16.to_le_bytes());
+        f.rejects(&v3, FormatError::UnsupportedVersion { found: 3 });
+        // Version 1 is still read for f32 files (same layout), never for int8 ones (no shifts).
+        let mut v1 = f.file.clone();
+        v1[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
+        assert!(read_predictor(&v1, &mut *f.weights).is_ok());
+        assert!(*f.weights == *f.expected);
+        let mut v1_int8 = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
+        v1_int8[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
+        let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
+        assert_eq!(read_predictor(&v1_int8, &mut *q), Err(FormatError::UnsupportedVersion { found: 1 }));
 
         let classifier_file = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
         f.rejects(&classifier_file, FormatError::WrongKind { wanted: "predictor", found: ModelKind::Classifier });
@@ -750,6 +782,41 @@ mod tests {
     }
 
     #[test]
+    fn int8_shifts_above_the_largest_are_rejected() {
+        let mut weights = Box::new(PredictorWeights::<i8>::zeroed(true));
+        let good = predictor(&mut *weights);
+        // fc_in's 27 shifts follow its 27 × 27 i8 elements and 27 bf16 scales.
+        let offset = HEADER_LEN + FEATURES * FEATURES + 2 * FEATURES + 3;
+        assert_eq!(good[offset], 3);
+        let mut bad = good.clone();
+        bad[offset] = MAX_SHIFT + 1;
+        refresh(&mut bad);
+        assert_eq!(read_predictor(&bad, &mut *weights), Err(FormatError::BadShift { offset, found: MAX_SHIFT + 1 }));
+        assert!(read_predictor(&good, &mut *weights).is_ok());
+    }
+
+    #[test]
+    fn a_one_shot_predictor_round_trips_and_a_one_shot_classifier_is_rejected() {
+        let mut p = Box::new(PredictorWeights::<f32>::zeroed(true));
+        p.horizon = Horizon::OneShot;
+        let bytes = predictor(&mut *p);
+        assert_eq!(u16::from_le_bytes([bytes[10], bytes[11]]), 25);
+        let mut back = Box::new(PredictorWeights::<f32>::zeroed(true));
+        assert_eq!(read_predictor(&bytes, &mut *back).unwrap().horizon, Horizon::OneShot);
+        assert!(*back == *p);
+        // the next 10-frame file sets the horizon back
+        let ten = predictor(&mut *Box::new(PredictorWeights::<f32>::zeroed(true)));
+        assert_eq!(read_predictor(&ten, &mut *back).unwrap().horizon, Horizon::Rollout);
+        assert_eq!(back.horizon, Horizon::Rollout);
+        let mut c = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
+        c[10..12].copy_from_slice(&25u16.to_le_bytes());
+        assert_eq!(
+            read_classifier(&c, &mut *Box::new(ClassifierWeights::<f32>::zeroed())),
+            Err(FormatError::DimensionMismatch { field: "frames_out", expected: 10, found: 25 })
+        );
+    }
+
+    #[test]
     fn trailing_bytes_are_counted() {
         let mut f = Fixture::new();
         for count in [1, 3, 4, 1_000] {
@@ -785,6 +852,7 @@ mod tests {
             (FormatError::WrongKind { wanted: "classifier", found: ModelKind::Predictor }, "classifier"),
             (FormatError::WrongStorage { wanted: Storage::Int8, found: Storage::F32 }, "Int8"),
             (FormatError::Truncated, "ends before"),
+            (FormatError::BadShift { offset: 40, found: 9 }, "shift 9 at byte 40"),
             (FormatError::TrailingBytes { count: 3 }, "3 bytes left"),
             (FormatError::NonFinite { offset: 40 }, "byte 40"),
         ];

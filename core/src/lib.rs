@@ -13,7 +13,8 @@
 //! | [`dct`] | DCT-II over time (folded: even and odd halves) and the 10 used IDCT rows | `[25][25]` × 2, `[50][10]` |
 //! | [`linear`] | the single matrix-product kernel, [`Matrix`], [`Linear`] | `[R][IN]·[IN][OUT]` |
 //! | [`norm`] | LayerNorm over features + residual add, correctly rounded square root | `[27][50]` |
-//! | [`element`] | weight storage: `f32` or `i8` + per-channel scale | |
+//! | [`element`] | weight storage: `f32`, or `i8` + per-channel scale + per-input shift | |
+//! | [`qmatmul`] | the int8 tables' temporal-layer kernel: int16 activations, exact i32 sums | `[27][50]·[50][50]` |
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
 //! | [`backbone`] | DCT → fc_in → 48 blocks → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
 //! | [`predictor`] | 10-frame forward, 25-frame rollout | `[10][27]`, `[25][27]` |
@@ -75,6 +76,7 @@ pub mod linear;
 pub mod norm;
 pub mod predictor;
 pub mod protocol;
+pub mod qmatmul;
 pub mod quantize;
 pub mod stream;
 pub mod weights;
@@ -84,11 +86,12 @@ pub use backbone::Scratch;
 pub use classifier::{Classification, LabelledRollout};
 pub use dims::*;
 pub use element::Element;
+pub use element::Storage;
 pub use error::WindowError;
-pub use format::{FormatError, ModelKind, Storage};
+pub use format::{FormatError, ModelKind};
 pub use linear::{Linear, Matrix};
 pub use predictor::RolloutScratch;
 pub use protocol::{ProtocolError, Session};
 pub use stream::{FrameStream, StreamConfig, StreamError};
-pub use weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights};
+pub use weights::{Backbone, Block, ClassifierWeights, Head, Horizon, PredictorWeights};
 pub use window::{Intention, PLAUSIBLE_LIMIT_M, Window};

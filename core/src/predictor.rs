@@ -1,17 +1,20 @@
-//! The motion predictor: one forward (10 frames) and the 25-frame autoregressive rollout.
+//! The motion predictor: one forward (10 frames) and a 25-frame prediction.
 //!
 //! ```text
 //! backbone(window, embedding[intention])  → z [27][50]          (DCT domain)
-//! IDCT rows 0..10 of fc_out(z)            → [10][27]            (Backbone::motion)
-//! + window[49] (the last observed frame)  → 10 predicted frames
+//! IDCT rows 0..H of fc_out(z)             → [H][27]             (Backbone::motion)
+//! + window[49] (the last observed frame)  → H predicted frames
 //! ```
-//! The rollout runs this 3 times, each time sliding the 50-frame window by the 10 frames just
-//! predicted, with the same intention, and reports the first 25 of the 30 frames.
+//! A 25-frame prediction ([`PredictorWeights::rollout`]) depends on the model's [`Horizon`]:
+//! a one-shot model (trained on 25-frame targets) takes IDCT rows 0..25 of one forward pass; a
+//! 10-frame model (the paper's) runs 3 forwards, each time sliding the 50-frame window by the
+//! 10 frames just predicted, with the same intention, and reports the first 25 of the 30 frames.
 
 use crate::backbone::Scratch;
-use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES, ROLLOUT_STEPS};
+use crate::dct::{IDCT_COLS, IDCT_COLS_ONE_SHOT, IDCT_ROW_SUMS, IDCT_ROW_SUMS_ONE_SHOT};
+use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
-use crate::weights::PredictorWeights;
+use crate::weights::{Horizon, PredictorWeights};
 use crate::window::{Intention, Window};
 
 /// Working memory of a rollout: the sliding window and one forward's scratch (29 KB).
@@ -43,25 +46,48 @@ impl<E: Element> PredictorWeights<E> {
         self.forward_frames(window.frames(), intention, scratch)
     }
 
-    /// Predicts the 25 frames after `window`, autoregressively (3 × 10 frames).
+    /// Predicts the 25 frames after `window`: one forward pass for a one-shot model, three
+    /// (autoregressively, 3 × 10 frames) for a 10-frame model.
     pub fn rollout(
         &self,
         window: &Window,
         intention: Intention,
         scratch: &mut RolloutScratch,
     ) -> [Frame; ROLLOUT_FRAMES] {
-        rollout(window, scratch, |frames, forward| self.forward_frames(frames, intention, forward))
+        match self.horizon {
+            Horizon::OneShot => self.one_shot(window.frames(), intention, &mut scratch.forward),
+            Horizon::Rollout => {
+                rollout(window, scratch, |frames, forward| self.forward_frames(frames, intention, forward))
+            }
+        }
     }
 
+    /// The first 10 frames of one forward pass (for a one-shot model: the first 10 of its 25,
+    /// computed alone, which gives the same values).
     pub(crate) fn forward_frames(
         &self,
         frames: &[Frame; FRAMES_IN],
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; FRAMES_OUT] {
-        let offset = self.embedding.get(intention.label()).unwrap_or(&[0.0; FEATURES]);
-        self.backbone.forward(frames, offset, scratch);
-        self.backbone.motion(frames, scratch)
+        self.backbone.forward(frames, self.offset(intention), scratch);
+        self.backbone.motion(frames, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)
+    }
+
+    /// All 25 frames of one forward pass (IDCT rows 0..25).
+    pub(crate) fn one_shot(
+        &self,
+        frames: &[Frame; FRAMES_IN],
+        intention: Intention,
+        scratch: &mut Scratch,
+    ) -> [Frame; ONE_SHOT_FRAMES] {
+        self.backbone.forward(frames, self.offset(intention), scratch);
+        self.backbone.motion(frames, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
+    }
+
+    /// The intention embedding row added after fc_in.
+    fn offset(&self, intention: Intention) -> &[f32; FEATURES] {
+        self.embedding.get(intention.label()).unwrap_or(&[0.0; FEATURES])
     }
 }
 
@@ -86,4 +112,50 @@ pub(crate) fn rollout(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A predictor whose every layer does something: deterministic small weights.
+    fn busy(horizon: Horizon) -> Box<PredictorWeights<f32>> {
+        let mut p = Box::new(PredictorWeights::<f32>::zeroed(true));
+        let mut s = 7u32;
+        let mut next = move || {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            ((s >> 8) % 2001) as f32 / 1000.0 - 1.0
+        };
+        let b = &mut p.backbone;
+        b.fc_in.matrix.weight = core::array::from_fn(|_| core::array::from_fn(|_| 0.2 * next()));
+        b.fc_out.matrix.weight = core::array::from_fn(|_| core::array::from_fn(|_| 0.2 * next()));
+        b.fc_out.bias = core::array::from_fn(|_| 0.01 * next());
+        for block in b.blocks.iter_mut().take(3) {
+            block.temporal.weight = core::array::from_fn(|_| core::array::from_fn(|_| 0.1 * next()));
+        }
+        p.embedding = core::array::from_fn(|_| core::array::from_fn(|_| 0.1 * next()));
+        p.horizon = horizon;
+        p
+    }
+
+    fn window() -> Window {
+        let frames = core::array::from_fn(|t| core::array::from_fn(|f| (f as f32 * 0.1) + (t as f32 * 0.01)));
+        Window::new(frames).unwrap()
+    }
+
+    /// A one-shot model's 25 frames are one forward pass, and its first 10 equal its 10-frame
+    /// forward bit for bit; a 10-frame model's rollout is 3 forwards.
+    #[test]
+    fn one_shot_and_rollout_horizons() {
+        let (w, mut scratch) = (window(), Box::new(RolloutScratch::new()));
+        let one_shot = busy(Horizon::OneShot);
+        let all = one_shot.rollout(&w, Intention::NonCollaborative, &mut scratch);
+        let first = one_shot.forward(&w, Intention::NonCollaborative, &mut scratch.forward);
+        assert_eq!(all[..FRAMES_OUT], first[..]);
+        assert_eq!(all, one_shot.one_shot(w.frames(), Intention::NonCollaborative, &mut scratch.forward));
+        let ten = busy(Horizon::Rollout);
+        let rolled = ten.rollout(&w, Intention::NonCollaborative, &mut scratch);
+        assert_eq!(rolled[..FRAMES_OUT], first[..], "same weights, same first forward");
+        assert_ne!(rolled[FRAMES_OUT..], all[FRAMES_OUT..], "steps 2 and 3 slide the window");
+    }
 }

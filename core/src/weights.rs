@@ -9,7 +9,7 @@
 //! the output (proved by a test in [`crate::norm`], and by the parity tests, whose reference
 //! implementation keeps the biases).
 
-use crate::dims::{BLOCKS, FEATURES, FRAMES_IN, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS};
+use crate::dims::{BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES};
 use crate::element::Element;
 use crate::linear::{Linear, Matrix};
 
@@ -35,6 +35,26 @@ pub struct Backbone<E: Element> {
     pub fc_out: Linear<E, FEATURES, FEATURES>,
 }
 
+/// How many frames one forward pass of a predictor was trained to predict.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Horizon {
+    /// 10 frames (IDCT rows 0..10); 25 frames by a 3-step autoregressive rollout (the paper).
+    Rollout,
+    /// 25 frames at once (IDCT rows 0..25): a 25-frame prediction is one forward pass.
+    OneShot,
+}
+
+impl Horizon {
+    /// Frames one forward pass predicts: 10 or 25 (the weight file's `frames_out`).
+    pub const fn frames(self) -> usize {
+        match self {
+            Self::Rollout => FRAMES_OUT,
+            Self::OneShot => ONE_SHOT_FRAMES,
+        }
+    }
+}
+
 /// The motion predictor: backbone + intention embedding.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PredictorWeights<E: Element> {
@@ -45,6 +65,8 @@ pub struct PredictorWeights<E: Element> {
     pub embedding: [[f32; FEATURES]; INTENTIONS],
     /// Whether `embedding` was trained (false: a siMLPe model that ignores the intention).
     pub conditioned: bool,
+    /// The frames one forward pass was trained on.
+    pub horizon: Horizon,
 }
 
 /// The classifier head: mean-pooled DCT rows 27 → 128 → ReLU → 64 → ReLU → 2.
@@ -86,9 +108,14 @@ impl<E: Element> Backbone<E> {
 }
 
 impl<E: Element> PredictorWeights<E> {
-    /// A zero predictor (see [`Backbone::zeroed`]).
+    /// A zero predictor with the paper's 10-frame horizon (see [`Backbone::zeroed`]).
     pub fn zeroed(conditioned: bool) -> Self {
-        Self { backbone: Backbone::zeroed(), embedding: [[0.0; FEATURES]; INTENTIONS], conditioned }
+        Self {
+            backbone: Backbone::zeroed(),
+            embedding: [[0.0; FEATURES]; INTENTIONS],
+            conditioned,
+            horizon: Horizon::Rollout,
+        }
     }
 
     /// Parameters of the IntentMotion predictor: 126,558.

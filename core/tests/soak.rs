@@ -68,6 +68,8 @@ impl Rng {
 struct Fill<'a>(&'a mut Rng);
 
 impl TensorVisitor for Fill<'_> {
+    type Error = FormatError;
+
     fn f32s(&mut self, values: &mut [f32]) -> Result<(), FormatError> {
         values.iter_mut().for_each(|v| *v = self.0.symmetric(0.2));
         Ok(())
@@ -78,6 +80,10 @@ impl TensorVisitor for Fill<'_> {
     }
     fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
         values.iter_mut().for_each(|v| *v = 0x3C00); // 2^-7
+        Ok(())
+    }
+    fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
+        values.fill(0);
         Ok(())
     }
 }

@@ -217,6 +217,14 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     );
     measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, scratch));
     measure::counted(|| CLASSIFIER.classify(black_box(&window), scratch));
+    measure::counted(|| session.handle_line(black_box(pipeline), reply));
+    // The parts of one block, on the window's values laid out as `[27][50]`.
+    let z: [[f32; FRAMES_IN]; FEATURES] = core::array::from_fn(|f| core::array::from_fn(|k| window.frames()[k][f]));
+    let block = &PREDICTOR.backbone.blocks[0];
+    let mut u = [[0.0f32; FRAMES_IN]; FEATURES];
+    measure::counted(|| block.temporal.apply_temporal(black_box(&z), &mut u));
+    let mut z = z;
+    measure::counted(|| intentmotion::norm::add_layer_norm(black_box(&mut z), &u, &block.alpha, &block.beta));
 }
 
 /// A peak-stack figure, or a note that it filled the painted region.

@@ -1,0 +1,322 @@
+//! The integer kernel of the int8 tables' temporal layers: int8 weights × int16 activations,
+//! summed exactly in i32, rescaled to f32 for the LayerNorm and the residual add.
+//!
+//! A temporal layer computes `out[f][o] = Σ_i x[f][i] · W[i][o]` for the 27 feature rows `f`
+//! over the 50 DCT coefficients `i`, with `W[i][o] ≈ q[i][o] · s[o] · 2^-e[i]` (see
+//! [`crate::element`]). Every scale and shift, in order:
+//!
+//! ```text
+//! 1. activations, per row f:  y[i] = x[f][i] · 2^-e[i]                         (exact: a power of two)
+//!                             k[f] = 14 − ⌊log2 max_i |y[i]|⌋, clamped to ±K_LIMIT, so max |y|·2^k ∈ [2^14, 2^15)
+//!                             a[f][i] = round_half_even(y[i] · 2^k[f]) ∈ [−32767, 32767]   (i16)
+//! 2. weights, per layer:      w[o][i] = q[i][o] widened to i16, output-major
+//! 3. products:                acc[f][o] = Σ_i a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 50 · 32767 · 127 < 2^31)
+//! 4. back to f32:             out[f][o] = (f32(acc[f][o]) · s[o]) · 2^-k[f]
+//! ```
+//!
+//! **Layout, chosen for the Cortex-M4's DSP multiplies.** Activations and weights are packed in
+//! pairs along `i`, two i16 per `u32` (`lo = a[2p]`, `hi = a[2p + 1]`): activations `[27][25]`
+//! words per row, weights `[50][25]` words per output. One 32-bit load then feeds two
+//! multiply-adds, which LLVM emits as `smlabb` (low × low) and `smlatt` (high × high), one cycle
+//! each, from the plain Rust of [`dual_mac`]. The register tile is 3 rows × 2 outputs on the
+//! Cortex-M4F: 6 accumulators, 3 + 2 operands and the two base pointers fit its 13 free core
+//! registers, so each pair of inputs costs 5 loads and 12 single-cycle multiply-adds.
+//!
+//! The sums are exact integers, so the tiling and the order of the sum change no bit: host and
+//! microcontroller agree without any care for summation order; steps 1 and 4 are single f32
+//! operations, identical on both. [`reference`] computes the same outputs with a plain triple
+//! loop over unpacked i16 values; tests compare it with the tiled kernel bit for bit.
+
+use crate::dims::FRAMES_IN;
+use crate::element::{Int8Matrix, bf16_to_f32};
+
+/// Input pairs of a temporal layer (50 inputs).
+pub const PAIRS: usize = FRAMES_IN / 2;
+
+/// Output rows computed together: 3 on the Cortex-M4F (see the module docs), 9 on hosts.
+const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 3 } else { 9 };
+/// Outputs computed together: 2 on the Cortex-M4F, 10 on hosts.
+const TILE_COLS: usize = if cfg!(target_arch = "arm") { 2 } else { 10 };
+
+/// The bound of the activation exponent `k`: keeps every `2^(k − e)` and `2^-k` a normal float.
+const K_LIMIT: i32 = 100;
+
+/// `1.5 · 2^23`: adding it to `|v| < 2^22` rounds `v` to an integer (half to even) in the low
+/// mantissa bits.
+const ROUNDING: f32 = 12_582_912.0;
+
+/// `2^n` exactly, for `−126 ≤ n ≤ 127`.
+#[inline(always)]
+fn pow2(n: i32) -> f32 {
+    f32::from_bits((n.wrapping_add(127) as u32) << 23)
+}
+
+/// `v` rounded half to even and saturated to the i16 range (one `ssat`), for `|v| < 2^22`.
+#[inline(always)]
+fn to_i16(v: f32) -> i16 {
+    let rounded = ((v + ROUNDING).to_bits() as i32).wrapping_sub(ROUNDING.to_bits() as i32);
+    rounded.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16
+}
+
+/// Two i16 in one word: `lo` in bits 0..16, `hi` in bits 16..32.
+#[inline(always)]
+fn pack(lo: i16, hi: i16) -> u32 {
+    u32::from(lo as u16) | (u32::from(hi as u16) << 16)
+}
+
+/// `acc + lo(x)·lo(w) + hi(x)·hi(w)`: two 16 × 16-bit multiply-adds (`smlabb` + `smlatt`).
+#[inline(always)]
+fn dual_mac(acc: i32, x: u32, w: u32) -> i32 {
+    let lo = i32::from(x as i16) * i32::from(w as i16);
+    let hi = ((x as i32) >> 16) * ((w as i32) >> 16);
+    acc.wrapping_add(lo).wrapping_add(hi)
+}
+
+/// Step 1 for one row: the packed i16 activations of `x · 2^-shift`, and their exponent `k`.
+#[inline(always)]
+fn quantize_row(x: &[f32; FRAMES_IN], shifts: &[u8; FRAMES_IN]) -> ([u32; PAIRS], i32) {
+    // The largest |y| as bits (bit patterns of non-negative floats order like their values;
+    // subtracting e from the exponent field is the exact division for every normal result).
+    let mut max_bits = 0u32;
+    for (&v, &e) in x.iter().zip(shifts) {
+        max_bits = max_bits.max((v.to_bits() & 0x7FFF_FFFF).saturating_sub(u32::from(e) << 23));
+    }
+    let exponent = (max_bits >> 23) as i32 - 127;
+    let k = 14i32.wrapping_sub(exponent).clamp(-K_LIMIT, K_LIMIT);
+    let (pairs, _) = x.as_chunks::<2>();
+    let (shift_pairs, _) = shifts.as_chunks::<2>();
+    let mut out = [0u32; PAIRS];
+    for ((word, &[x0, x1]), &[e0, e1]) in out.iter_mut().zip(pairs).zip(shift_pairs) {
+        let a0 = to_i16(x0 * pow2(k.wrapping_sub(i32::from(e0))));
+        let a1 = to_i16(x1 * pow2(k.wrapping_sub(i32::from(e1))));
+        *word = pack(a0, a1);
+    }
+    (out, k)
+}
+
+/// Step 2: the layer's weights widened to i16 pairs, output-major: word `[o][p]` holds
+/// `q[2p][o]` and `q[2p + 1][o]`.
+#[inline(always)]
+fn pack_weights(q: &[[i8; FRAMES_IN]; FRAMES_IN]) -> [[u32; PAIRS]; FRAMES_IN] {
+    let (pairs, _) = q.as_chunks::<2>();
+    let mut out = [[0u32; PAIRS]; FRAMES_IN];
+    for (o, column) in out.iter_mut().enumerate() {
+        for (word, [even, odd]) in column.iter_mut().zip(pairs) {
+            let w0 = even.get(o).copied().unwrap_or(0);
+            let w1 = odd.get(o).copied().unwrap_or(0);
+            *word = pack(i16::from(w0), i16::from(w1));
+        }
+    }
+    out
+}
+
+/// One temporal layer with int8 weights: `out[r] = m · a[r]` for each of the `R` rows,
+/// `[R][50] → [R][50]` (steps 1–4 above). Uses 7.8 KB of stack for the packed operands.
+#[inline(never)]
+pub fn temporal<const R: usize>(
+    m: Int8Matrix<'_, FRAMES_IN, FRAMES_IN>,
+    a: &[[f32; FRAMES_IN]; R],
+    out: &mut [[f32; FRAMES_IN]; R],
+) {
+    products::<R, TILE_ROWS, TILE_COLS>(m, a, out);
+}
+
+/// Steps 1–4 in `TR × TC` register tiles.
+#[inline(always)]
+fn products<const R: usize, const TR: usize, const TC: usize>(
+    m: Int8Matrix<'_, FRAMES_IN, FRAMES_IN>,
+    a: &[[f32; FRAMES_IN]; R],
+    out: &mut [[f32; FRAMES_IN]; R],
+) {
+    const { assert!(R.is_multiple_of(TR)) };
+    let weights = pack_weights(m.weight);
+    let mut rows = [[0u32; PAIRS]; R];
+    let mut back = [0.0f32; R];
+    for ((packed, back), x) in rows.iter_mut().zip(back.iter_mut()).zip(a) {
+        let k;
+        (*packed, k) = quantize_row(x, m.shifts);
+        *back = pow2(k.wrapping_neg());
+    }
+    let (row_tiles, _) = rows.as_chunks::<TR>();
+    let (back_tiles, _) = back.as_chunks::<TR>();
+    let (out_tiles, _) = out.as_chunks_mut::<TR>();
+    for ((x, back), out) in row_tiles.iter().zip(back_tiles).zip(out_tiles) {
+        row_tile::<TR, TC>(x, &weights, m.scales, back, out);
+    }
+}
+
+/// Steps 3 and 4 for `TR` rows and all 50 outputs, `TC` outputs at a time.
+#[inline(always)]
+fn row_tile<const TR: usize, const TC: usize>(
+    x: &[[u32; PAIRS]; TR],
+    weights: &[[u32; PAIRS]; FRAMES_IN],
+    scales: &[u16; FRAMES_IN],
+    back: &[f32; TR],
+    out: &mut [[f32; FRAMES_IN]; TR],
+) {
+    const { assert!(FRAMES_IN.is_multiple_of(TC)) };
+    let (weight_tiles, _) = weights.as_chunks::<TC>();
+    let (scale_tiles, _) = scales.as_chunks::<TC>();
+    for (j, (w, s)) in weight_tiles.iter().zip(scale_tiles).enumerate() {
+        let acc = tile::<TR, TC>(x, w);
+        let o0 = j.wrapping_mul(TC);
+        for ((out_row, acc_row), &back) in out.iter_mut().zip(&acc).zip(back) {
+            if let Some(dst) = out_row.get_mut(o0..).and_then(<[f32]>::first_chunk_mut::<TC>) {
+                for ((d, &sum), &scale) in dst.iter_mut().zip(acc_row).zip(s) {
+                    *d = (sum as f32 * bf16_to_f32(scale)) * back;
+                }
+            }
+        }
+    }
+}
+
+/// The register tile: `acc[t][c] = Σ_p dual_mac(x[t][p], w[c][p])`, the 25 pairs written out
+/// (a loop over them makes LLVM keep an index and spill accumulators: the unrolled 3 × 2 tile
+/// is 125 loads and 300 multiply-adds with no stack traffic). Never inlined: inlined, LLVM hoists
+/// the operand that does not change across the caller's loop (75 row words) out of it and spills
+/// their halves to the stack, which costs more than the call.
+#[inline(never)]
+fn tile<const TR: usize, const TC: usize>(x: &[[u32; PAIRS]; TR], w: &[[u32; PAIRS]; TC]) -> [[i32; TC]; TR] {
+    macro_rules! pairs {
+        ($acc:ident; $($p:literal)*) => {
+            const { assert!([$($p),*].len() == PAIRS) };
+            $( pair::<TR, TC, $p>(&mut $acc, x, w); )*
+        };
+    }
+    let mut acc = [[0i32; TC]; TR];
+    pairs!(acc; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
+    acc
+}
+
+/// One input pair `P` of a tile: `TR + TC` word loads, `2 · TR · TC` multiply-adds.
+#[inline(always)]
+fn pair<const TR: usize, const TC: usize, const P: usize>(
+    acc: &mut [[i32; TC]; TR],
+    x: &[[u32; PAIRS]; TR],
+    w: &[[u32; PAIRS]; TC],
+) {
+    let xs: [u32; TR] = core::array::from_fn(|t| x.get(t).and_then(|row| row.get(P)).copied().unwrap_or(0));
+    let ws: [u32; TC] = core::array::from_fn(|c| w.get(c).and_then(|row| row.get(P)).copied().unwrap_or(0));
+    for (acc_row, &xv) in acc.iter_mut().zip(&xs) {
+        for (sum, &wv) in acc_row.iter_mut().zip(&ws) {
+            *sum = dual_mac(*sum, xv, wv);
+        }
+    }
+}
+
+/// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal`] must equal
+/// bit for bit (tests).
+pub fn reference<const R: usize>(
+    m: Int8Matrix<'_, FRAMES_IN, FRAMES_IN>,
+    a: &[[f32; FRAMES_IN]; R],
+    out: &mut [[f32; FRAMES_IN]; R],
+) {
+    for (x, out_row) in a.iter().zip(out.iter_mut()) {
+        let (packed, k) = quantize_row(x, m.shifts);
+        let values: [i32; FRAMES_IN] = core::array::from_fn(|i| {
+            let word = packed.get(i / 2).copied().unwrap_or(0);
+            i32::from(if i % 2 == 0 { word as i16 } else { (word >> 16) as i16 })
+        });
+        for (o, value) in out_row.iter_mut().enumerate() {
+            let mut acc = 0i32;
+            for (i, &v) in values.iter().enumerate() {
+                let q = m.weight.get(i).and_then(|row| row.get(o)).copied().unwrap_or(0);
+                acc = acc.wrapping_add(v.wrapping_mul(i32::from(q)));
+            }
+            let scale = bf16_to_f32(m.scales.get(o).copied().unwrap_or(0));
+            *value = (acc as f32 * scale) * pow2(k.wrapping_neg());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(state: &mut u32) -> u32 {
+        *state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+        *state >> 8
+    }
+
+    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50], [u8; 50]) {
+        let mut s = seed;
+        let weight = core::array::from_fn(|_| core::array::from_fn(|_| (lcg(&mut s) % 255) as i8));
+        let scales = core::array::from_fn(|_| 0x3A00 + (lcg(&mut s) % 512) as u16);
+        let shifts = core::array::from_fn(|i| if i == 0 { 5 } else { (lcg(&mut s) % 3) as u8 });
+        (weight, scales, shifts)
+    }
+
+    fn activations(seed: u32) -> [[f32; 50]; 27] {
+        let mut s = seed;
+        core::array::from_fn(|f| {
+            core::array::from_fn(|i| {
+                let v = (lcg(&mut s) % 20_001) as f32 / 10_000.0 - 1.0;
+                // the DC column dwarfs the rest, as in the residual stream; one row is all zero
+                if f == 4 {
+                    0.0
+                } else if i == 0 {
+                    7.0 * v
+                } else {
+                    v * 0.1
+                }
+            })
+        })
+    }
+
+    /// The tiled kernel equals the plain reference bit for bit, on the host tiling, the
+    /// Cortex-M4F tiling and an odd one.
+    #[test]
+    fn every_tiling_equals_the_reference() {
+        for seed in 1..6 {
+            let (weight, scales, shifts) = layer(seed);
+            let m = Int8Matrix { weight: &weight, scales: &scales, shifts: &shifts };
+            let a = activations(seed * 7);
+            let mut want = [[0.0f32; 50]; 27];
+            reference(m, &a, &mut want);
+            let mut got = [[0.0f32; 50]; 27];
+            temporal(m, &a, &mut got);
+            assert_eq!(got.map(|r| r.map(f32::to_bits)), want.map(|r| r.map(f32::to_bits)));
+            let mut tiles = [[[0.0f32; 50]; 27]; 3];
+            products::<27, 3, 2>(m, &a, &mut tiles[0]);
+            products::<27, 9, 10>(m, &a, &mut tiles[1]);
+            products::<27, 27, 25>(m, &a, &mut tiles[2]);
+            assert!(tiles.iter().all(|t| t.map(|r| r.map(f32::to_bits)) == tiles[0].map(|r| r.map(f32::to_bits))));
+        }
+    }
+
+    /// The result is within the quantization error of the f32 product with the dequantized
+    /// weights: activations keep 15 bits of each row's largest value.
+    #[test]
+    fn matches_the_dequantized_f32_product() {
+        let (weight, scales, shifts) = layer(3);
+        let m = Int8Matrix { weight: &weight, scales: &scales, shifts: &shifts };
+        let a = activations(11);
+        let mut got = [[0.0f32; 50]; 27];
+        temporal(m, &a, &mut got);
+        for f in 0..27 {
+            let row_max =
+                a[f].iter().enumerate().map(|(i, v)| v.abs() * pow2(-i32::from(shifts[i]))).fold(0.0, f32::max);
+            for o in 0..50 {
+                let mut exact = 0.0f64;
+                let mut bound = 0.0f64;
+                for i in 0..50 {
+                    let w = f64::from(weight[i][o]) * f64::from(bf16_to_f32(scales[o]));
+                    exact += f64::from(a[f][i]) * f64::from(pow2(-i32::from(shifts[i]))) * w;
+                    bound += w.abs();
+                }
+                // half a step of 2^-k per activation, k from the row's largest |y|
+                let step = f64::from(row_max) / 16_384.0;
+                let tolerance = bound * step / 2.0 + exact.abs() * 1e-6 + 1e-30;
+                assert!((f64::from(got[f][o]) - exact).abs() <= tolerance, "{f},{o}: {} vs {exact}", got[f][o]);
+            }
+        }
+        assert!(got[4].iter().all(|&v| v == 0.0), "a zero row stays zero");
+    }
+
+    #[test]
+    fn rounding_is_half_to_even_and_saturates() {
+        assert_eq!([to_i16(0.5), to_i16(1.5), to_i16(-2.5), to_i16(2.4999)], [0, 2, -2, 2]);
+        assert_eq!([to_i16(32767.6), to_i16(-40000.0)], [32767, -32768]);
+        assert_eq!(dual_mac(5, pack(-3, 1000), pack(7, -32767)), 5 - 21 - 32_767_000);
+    }
+}
