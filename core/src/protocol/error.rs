@@ -1,0 +1,128 @@
+//! [`ProtocolError`]: why a line was rejected, and its reply code.
+
+use core::fmt;
+
+use crate::dims::FEATURES;
+use crate::stream::StreamError;
+
+/// Why a line was rejected. See the [protocol module docs](super) for the codes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ProtocolError {
+    /// The line outgrew the line buffer.
+    LineTooLong {
+        /// The buffer's size, bytes.
+        limit: usize,
+    },
+    /// Not a JSON object of the expected shape and types.
+    Malformed(serde_json_core::de::Error),
+    /// A key that no message has.
+    UnknownField,
+    /// A key given twice.
+    DuplicateField {
+        /// The key.
+        field: &'static str,
+    },
+    /// A frame without a required key.
+    MissingField {
+        /// The key.
+        field: &'static str,
+    },
+    /// A key that does not belong to this kind of message.
+    UnexpectedField {
+        /// The key.
+        field: &'static str,
+    },
+    /// `joints` does not hold 27 numbers.
+    WrongLength {
+        /// Numbers found.
+        found: usize,
+    },
+    /// A joint value is not a finite `f32`.
+    BadNumber {
+        /// Its index in `joints`.
+        index: usize,
+    },
+    /// A field has a value outside its range.
+    BadValue {
+        /// The key.
+        field: &'static str,
+        /// The values allowed.
+        expected: &'static str,
+    },
+    /// The stream rejected the frame, or has no window yet.
+    Stream(StreamError),
+}
+
+impl ProtocolError {
+    /// The reply's `error` code.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::LineTooLong { .. } => "line_too_long",
+            Self::Malformed(_) => "malformed",
+            Self::UnknownField => "unknown_field",
+            Self::DuplicateField { .. } => "duplicate_field",
+            Self::MissingField { .. } => "missing_field",
+            Self::UnexpectedField { .. } => "unexpected_field",
+            Self::WrongLength { .. } => "wrong_length",
+            Self::BadNumber { .. } => "bad_number",
+            Self::BadValue { .. } => "bad_value",
+            Self::Stream(StreamError::NotReady { .. }) => "not_ready",
+            Self::Stream(StreamError::OutOfOrder { .. }) => "out_of_order",
+            Self::Stream(StreamError::InvalidMask { .. }) => "bad_mask",
+            Self::Stream(StreamError::Invalid(_)) => "invalid_window",
+        }
+    }
+}
+
+impl From<StreamError> for ProtocolError {
+    fn from(error: StreamError) -> Self {
+        Self::Stream(error)
+    }
+}
+
+impl fmt::Display for ProtocolError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::LineTooLong { limit } => write!(f, "line longer than {limit} bytes, dropped"),
+            Self::Malformed(error) => write!(f, "not a message: {error}"),
+            Self::UnknownField => f.write_str("unknown field; the fields are t, joints, valid, cmd, intention, frames"),
+            Self::DuplicateField { field } => write!(f, "field {field} given twice"),
+            Self::MissingField { field } => write!(f, "a frame needs field {field}"),
+            Self::UnexpectedField { field } => write!(f, "field {field} does not belong in this message"),
+            Self::WrongLength { found } => {
+                write!(f, "joints holds {found} numbers, expected {FEATURES} (9 joints, xyz)")
+            }
+            Self::BadNumber { index } => write!(f, "joints[{index}] is not a finite f32"),
+            Self::BadValue { field, expected } => write!(f, "{field} must be {expected}"),
+            Self::Stream(error) => fmt::Display::fmt(error, f),
+        }
+    }
+}
+
+impl core::error::Error for ProtocolError {}
+
+#[cfg(feature = "defmt")]
+impl defmt::Format for ProtocolError {
+    fn format(&self, f: defmt::Formatter<'_>) {
+        defmt::write!(f, "{}: {}", self.code(), defmt::Display2Format(self));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_texts_name_the_problem() {
+        let texts = [
+            ProtocolError::WrongLength { found: 2 }.to_string(),
+            ProtocolError::LineTooLong { limit: 1024 }.to_string(),
+            ProtocolError::BadValue { field: "frames", expected: "10 or 25" }.to_string(),
+            ProtocolError::Stream(StreamError::OutOfOrder { last: 9, got: 3 }).to_string(),
+        ];
+        assert_eq!(texts[0], "joints holds 2 numbers, expected 27 (9 joints, xyz)");
+        assert_eq!(texts[1], "line longer than 1024 bytes, dropped");
+        assert_eq!(texts[2], "frames must be 10 or 25");
+        assert_eq!(texts[3], "timestamp 3 ms is not after the last one, 9 ms");
+    }
+}

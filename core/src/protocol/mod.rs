@@ -1,0 +1,79 @@
+//! A line protocol for a robot computer talking to the predictor over a UART: one JSON object
+//! per line in, one JSON object per line out, parsed and written without heap (serde-json-core).
+//!
+//! This page is the reference of the wire format; the code is one file per part: `request` (a
+//! line → [`Request`]), `session` ([`Session`] executes it), `reply` ([`Response`] → reply line,
+//! [`write_reply`]), `error` ([`ProtocolError`] and its codes) and `line_buffer` ([`LineBuffer`]:
+//! received bytes → lines).
+//!
+//! # Messages
+//!
+//! | request line | meaning | reply line |
+//! |---|---|---|
+//! | `{"t":1234,"joints":[x0,y0,z0,…,x8,y8,z8],"valid":511}` | one tracker frame: `t` ms (u64, strictly increasing), 27 numbers in metres (`3 * joint + axis`, joints as in [`JOINT_NAMES`](crate::JOINT_NAMES)), `valid` optional bit mask of tracked joints (default 511 = all) | `{"ok":"frame","have":37,"valid":511}`: usable frames (50 = ready) and the joints accepted as observed |
+//! | `{"cmd":"predict","intention":0}` | next 10 frames for intention 0 (collaborative) or 1 | `{"prediction":[[27 numbers] × 10],"intention":0}` |
+//! | `{"cmd":"predict","intention":1,"frames":25}` | 25-frame rollout (`frames`: 10 or 25, default 10) | `{"prediction":[[…] × 25],"intention":1}` |
+//! | `{"cmd":"predict"}` (optionally `"frames":25`) | the paper's pipeline: the classifier picks the intention (for 25 frames at each of the 3 steps; the reply gives the mode of 3) | `{"prediction":[…],"intention":1}` |
+//! | `{"cmd":"classify"}` | intention of the current window | `{"intention":1,"logits":[-0.3,1.2]}` |
+//! | `{"cmd":"reset"}` | forget all frames | `{"ok":"reset"}` |
+//! | anything rejected | | `{"error":"out_of_order","detail":"timestamp 1200 ms is not after the last one, 1234 ms"}` |
+//!
+//! Reply numbers are the shortest decimal that reads back as the same `f32` bits. Field order is
+//! free; unknown, duplicate or misplaced fields are errors (a misspelt `"valid"` must not silently
+//! mean "all joints tracked"). Joint values must be finite `f32` numbers: a joint the tracker lost
+//! is sent with its bit in `valid` cleared (its values are then ignored), or as any finite value
+//! beyond ±20 m; both are bridged by the [`stream`](crate::stream) drop-out policy.
+//!
+//! # Errors
+//!
+//! Every rejected line changes nothing and gets exactly one error reply; its `error` code is
+//! [`ProtocolError::code`]:
+//!
+//! | code | cause |
+//! |---|---|
+//! | `line_too_long` | more than [`LINE_CAPACITY`] bytes before the newline ([`LineBuffer`]) |
+//! | `malformed` | not one JSON object of the right types: torn line, `NaN`/`Infinity` tokens, negative `t`, trailing bytes, an unknown field's value nested more than [`MAX_SKIP_DEPTH`] deep |
+//! | `unknown_field`, `duplicate_field` | a key other than `t joints valid cmd intention frames`, or one given twice |
+//! | `missing_field`, `unexpected_field` | a frame without `t` or `joints`; a field that does not belong to the message (`valid` in a command) |
+//! | `wrong_length` | `joints` does not hold 27 numbers |
+//! | `bad_number` | a joint value that is not a finite `f32`: `null`, or beyond ±3.4e38 |
+//! | `bad_value` | unknown `cmd`, `intention` not 0/1, `frames` not 10/25 |
+//! | `bad_mask` | `valid` ≥ 512 |
+//! | `out_of_order` | `t` not after the last accepted frame |
+//! | `not_ready` | a command before 50 usable frames |
+//!
+//! Blank lines are skipped without a reply (keep-alives).
+//!
+//! # Example
+//! ```
+//! use intentmotion_core::protocol::{REPLY_CAPACITY, Session};
+//! use intentmotion_core::stream::StreamConfig;
+//! use intentmotion_core::{ClassifierWeights, PredictorWeights};
+//!
+//! let predictor = Box::new(PredictorWeights::<f32>::zeroed(true));
+//! let classifier = Box::new(ClassifierWeights::<f32>::zeroed());
+//! let mut session = Box::new(Session::new(&*predictor, &*classifier, StreamConfig::DEFAULT));
+//! let mut reply = [0u8; REPLY_CAPACITY];
+//!
+//! let line = br#"{"t":0,"joints":[0,0,1.6, 0,-0.2,1.4, 0,0.2,1.4, 0,-0.3,1.1, 0,0.3,1.1, 0.1,-0.3,0.9, 0.1,0.3,0.9, 0,-0.1,1, 0,0.1,1]}"#;
+//! let n = session.handle_line(line, &mut reply)?;
+//! assert_eq!(&reply[..n], b"{\"ok\":\"frame\",\"have\":1,\"valid\":511}\n");
+//!
+//! let n = session.handle_line(br#"{"cmd":"predict","intention":0}"#, &mut reply)?;
+//! assert_eq!(&reply[..n], b"{\"error\":\"not_ready\",\"detail\":\"1 of 50 usable frames\"}\n");
+//! # Ok::<(), intentmotion_core::protocol::ReplyTooLong>(())
+//! ```
+
+mod error;
+mod line_buffer;
+mod reply;
+mod request;
+mod session;
+#[cfg(test)]
+mod test_lines;
+
+pub use error::ProtocolError;
+pub use line_buffer::{LINE_CAPACITY, LineBuffer};
+pub use reply::{F32_TEXT_MAX, REPLY_CAPACITY, ReplyTooLong, Response, write_reply};
+pub use request::{MAX_SKIP_DEPTH, Query, Request};
+pub use session::Session;

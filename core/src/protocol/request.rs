@@ -1,0 +1,338 @@
+//! Request lines: the fields of a message, checked into a [`Request`] (the wire format is in the
+//! [module docs](super)).
+
+use core::fmt;
+
+use serde::de::{self as serde_de, Deserialize, DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
+
+use super::ProtocolError;
+use crate::dims::{FEATURES, Frame};
+use crate::stream::ALL_JOINTS;
+use crate::window::Intention;
+
+/// One parsed request line.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Request {
+    /// A tracker frame.
+    Frame {
+        /// Milliseconds.
+        timestamp: u64,
+        /// `[27]` metres.
+        joints: Frame,
+        /// Tracked joints, bit `j` = joint `j`.
+        valid: u16,
+    },
+    /// A command that reads the current window.
+    Query(Query),
+    /// Forget all frames.
+    Reset,
+}
+
+/// A command answered from the current window (an error while fewer than 50 frames are usable).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Query {
+    /// Predict the next frames.
+    Predict {
+        /// The intention to condition on; `None`: let the classifier decide.
+        intention: Option<Intention>,
+        /// 25 frames (3 forwards) instead of 10.
+        rollout: bool,
+    },
+    /// Classify the intention.
+    Classify,
+}
+
+impl Request {
+    /// Parses one line (without its newline; trailing whitespace is fine).
+    ///
+    /// # Errors
+    /// Every [`ProtocolError`] but `LineTooLong` and `Stream`.
+    pub fn parse(line: &[u8]) -> Result<Self, ProtocolError> {
+        let (message, _) = serde_json_core::from_slice::<Message<'_>>(line).map_err(ProtocolError::Malformed)?;
+        message.into_request()
+    }
+}
+
+/// The fields of any message, as found in the line.
+#[derive(Default)]
+struct Message<'a> {
+    t: Option<u64>,
+    joints: Option<Joints>,
+    valid: Option<u16>,
+    cmd: Option<&'a str>,
+    intention: Option<u64>,
+    frames: Option<u64>,
+    unknown: bool,
+    duplicate: Option<&'static str>,
+}
+
+impl Message<'_> {
+    fn into_request(self) -> Result<Request, ProtocolError> {
+        if self.unknown {
+            return Err(ProtocolError::UnknownField);
+        }
+        if let Some(field) = self.duplicate {
+            return Err(ProtocolError::DuplicateField { field });
+        }
+        let frame_fields =
+            [("t", self.t.is_some()), ("joints", self.joints.is_some()), ("valid", self.valid.is_some())];
+        let predict_fields = [("intention", self.intention.is_some()), ("frames", self.frames.is_some())];
+        let Some(cmd) = self.cmd else {
+            reject_present(&predict_fields)?;
+            let timestamp = self.t.ok_or(ProtocolError::MissingField { field: "t" })?;
+            let joints = self.joints.ok_or(ProtocolError::MissingField { field: "joints" })?.checked()?;
+            return Ok(Request::Frame { timestamp, joints, valid: self.valid.unwrap_or(ALL_JOINTS) });
+        };
+        reject_present(&frame_fields)?;
+        match cmd {
+            "predict" => {
+                let intention = self
+                    .intention
+                    .map(|label| {
+                        usize::try_from(label)
+                            .ok()
+                            .and_then(Intention::from_label)
+                            .ok_or(ProtocolError::BadValue { field: "intention", expected: "0 or 1" })
+                    })
+                    .transpose()?;
+                let rollout = match self.frames {
+                    None | Some(10) => false,
+                    Some(25) => true,
+                    Some(_) => return Err(ProtocolError::BadValue { field: "frames", expected: "10 or 25" }),
+                };
+                Ok(Request::Query(Query::Predict { intention, rollout }))
+            }
+            "classify" | "reset" => {
+                reject_present(&predict_fields)?;
+                Ok(if cmd == "reset" { Request::Reset } else { Request::Query(Query::Classify) })
+            }
+            _ => Err(ProtocolError::BadValue { field: "cmd", expected: "predict, classify or reset" }),
+        }
+    }
+}
+
+/// The first present field of `fields` as [`ProtocolError::UnexpectedField`].
+fn reject_present(fields: &[(&'static str, bool)]) -> Result<(), ProtocolError> {
+    match fields.iter().find(|(_, present)| *present) {
+        Some(&(field, _)) => Err(ProtocolError::UnexpectedField { field }),
+        None => Ok(()),
+    }
+}
+
+/// The `joints` array: the first 27 values, and how many there were.
+struct Joints {
+    values: Frame,
+    count: usize,
+}
+
+impl Joints {
+    fn checked(self) -> Result<Frame, ProtocolError> {
+        if self.count != FEATURES {
+            return Err(ProtocolError::WrongLength { found: self.count });
+        }
+        match self.values.iter().position(|v| !v.is_finite()) {
+            Some(index) => Err(ProtocolError::BadNumber { index }),
+            None => Ok(self.values),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Joints {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct JointsVisitor;
+        impl<'de> Visitor<'de> for JointsVisitor {
+            type Value = Joints;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an array of numbers")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Joints, A::Error> {
+                let mut joints = Joints { values: [0.0; FEATURES], count: 0 };
+                while let Some(value) = seq.next_element::<f32>()? {
+                    if let Some(slot) = joints.values.get_mut(joints.count) {
+                        *slot = value;
+                    }
+                    joints.count = joints.count.saturating_add(1);
+                }
+                Ok(joints)
+            }
+        }
+        deserializer.deserialize_seq(JointsVisitor)
+    }
+}
+
+impl<'de> Deserialize<'de> for Message<'de> {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct MessageVisitor;
+        impl<'de> Visitor<'de> for MessageVisitor {
+            type Value = Message<'de>;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a message object")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Message<'de>, A::Error> {
+                let mut m = Message::default();
+                while let Some(key) = map.next_key::<&'de str>()? {
+                    match key {
+                        "t" => put(&mut m.t, map.next_value()?, "t", &mut m.duplicate),
+                        "joints" => put(&mut m.joints, map.next_value()?, "joints", &mut m.duplicate),
+                        "valid" => put(&mut m.valid, map.next_value()?, "valid", &mut m.duplicate),
+                        "cmd" => put(&mut m.cmd, map.next_value()?, "cmd", &mut m.duplicate),
+                        "intention" => put(&mut m.intention, map.next_value()?, "intention", &mut m.duplicate),
+                        "frames" => put(&mut m.frames, map.next_value()?, "frames", &mut m.duplicate),
+                        _ => {
+                            map.next_value_seed(Skip { depth: 0 })?;
+                            m.unknown = true;
+                        }
+                    }
+                }
+                Ok(m)
+            }
+        }
+        deserializer.deserialize_map(MessageVisitor)
+    }
+}
+
+/// Arrays and objects nested deeper than this inside an unknown field's value make the line
+/// `malformed`. Skipping a value recurses once per level; without a bound a 1 KB line of `[`
+/// would take tens of KB of stack (x86-64 release: > 32 KB for 500 levels), beyond what a
+/// microcontroller has.
+pub const MAX_SKIP_DEPTH: usize = 8;
+
+/// Skips one JSON value of an unknown field, at most [`MAX_SKIP_DEPTH`] levels deep
+/// (serde's `IgnoredAny` has no bound).
+#[derive(Clone, Copy)]
+struct Skip {
+    depth: usize,
+}
+
+impl Skip {
+    fn nested<E: serde_de::Error>(self) -> Result<Self, E> {
+        match self.depth.checked_add(1) {
+            Some(depth) if depth <= MAX_SKIP_DEPTH => Ok(Self { depth }),
+            _ => Err(E::custom("an unknown field's value nests too deep")),
+        }
+    }
+}
+
+impl<'de> DeserializeSeed<'de> for Skip {
+    type Value = ();
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+        deserializer.deserialize_ignored_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Skip {
+    type Value = ();
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("any value")
+    }
+    fn visit_unit<E: serde_de::Error>(self) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_bool<E: serde_de::Error>(self, _: bool) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_i64<E: serde_de::Error>(self, _: i64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_u64<E: serde_de::Error>(self, _: u64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_f64<E: serde_de::Error>(self, _: f64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_str<E: serde_de::Error>(self, _: &str) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_none<E: serde_de::Error>(self) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        let inner = self.nested()?;
+        while seq.next_element_seed(inner)?.is_some() {}
+        Ok(())
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+        let inner = self.nested()?;
+        while map.next_key_seed(inner)?.is_some() {
+            map.next_value_seed(inner)?;
+        }
+        Ok(())
+    }
+}
+
+/// Stores a field's value, remembering the first field that came twice.
+fn put<T>(slot: &mut Option<T>, value: T, field: &'static str, duplicate: &mut Option<&'static str>) {
+    if slot.replace(value).is_some() {
+        duplicate.get_or_insert(field);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_lines::{frame, frame_line};
+    use super::*;
+
+    #[test]
+    fn parses_every_request_kind() {
+        let f = frame(3);
+        assert_eq!(
+            Request::parse(frame_line(7, &f).as_bytes()),
+            Ok(Request::Frame { timestamp: 7, joints: f, valid: ALL_JOINTS })
+        );
+        let spaced = format!(" {{ \"valid\" : 3 ,\"joints\":[{}], \"t\":1 }}\r\n", ["0"; 27].join(" , "));
+        assert_eq!(Request::parse(spaced.as_bytes()), Ok(Request::Frame { timestamp: 1, joints: [0.0; 27], valid: 3 }));
+        let cases: [(&str, Request); 6] = [
+            (
+                r#"{"cmd":"predict","intention":1}"#,
+                Request::Query(Query::Predict { intention: Some(Intention::NonCollaborative), rollout: false }),
+            ),
+            (
+                r#"{"intention":0,"cmd":"predict","frames":25}"#,
+                Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true }),
+            ),
+            (r#"{"cmd":"predict"}"#, Request::Query(Query::Predict { intention: None, rollout: false })),
+            (r#"{"cmd":"predict","frames":10}"#, Request::Query(Query::Predict { intention: None, rollout: false })),
+            (r#"{"cmd":"classify"}"#, Request::Query(Query::Classify)),
+            (r#"{"cmd":"reset"}"#, Request::Reset),
+        ];
+        for (line, expected) in cases {
+            assert_eq!(Request::parse(line.as_bytes()), Ok(expected), "{line}");
+        }
+    }
+
+    #[test]
+    fn parse_errors_name_the_problem() {
+        let line = |s: &str| Request::parse(s.as_bytes()).unwrap_err();
+        assert_eq!(line(r#"{"t":1,"joints":[1,2]}"#), ProtocolError::WrongLength { found: 2 });
+        assert_eq!(
+            line(&format!(r#"{{"t":1,"joints":[{}1e39]}}"#, "0,".repeat(26))),
+            ProtocolError::BadNumber { index: 26 }
+        );
+        assert_eq!(
+            line(r#"{"t":1,"joints":[1,2"#),
+            ProtocolError::Malformed(serde_json_core::de::Error::EofWhileParsingList)
+        );
+        assert_eq!(line(r#"{"cmd":"predict","cmd":"reset"}"#), ProtocolError::DuplicateField { field: "cmd" });
+    }
+
+    #[test]
+    fn unknown_fields_are_skipped_with_bounded_nesting() {
+        let nested = |depth: usize| format!("{{\"x\":{}{}}}", "[".repeat(depth), "]".repeat(depth));
+        assert_eq!(Request::parse(br#"{"x":1}"#), Err(ProtocolError::UnknownField));
+        for depth in 1..=MAX_SKIP_DEPTH {
+            assert_eq!(Request::parse(nested(depth).as_bytes()), Err(ProtocolError::UnknownField), "{depth}");
+        }
+        let too_deep = ProtocolError::Malformed(serde_json_core::de::Error::CustomError);
+        // 509 levels fit in one 1024-byte line: they must not recurse 509 times.
+        for depth in [MAX_SKIP_DEPTH + 1, 509, 100_000] {
+            assert_eq!(Request::parse(nested(depth).as_bytes()), Err(too_deep.clone()), "{depth}");
+        }
+        let objects = format!("{{\"x\":{}1{}}}", "{\"a\":".repeat(MAX_SKIP_DEPTH + 1), "}".repeat(MAX_SKIP_DEPTH + 1));
+        assert_eq!(Request::parse(objects.as_bytes()), Err(too_deep));
+        let mixed = r#"{"cmd":"reset","x":{"a":[1,-2.5e3,"s",true,null,{"b":[]}]}}"#;
+        assert_eq!(Request::parse(mixed.as_bytes()), Err(ProtocolError::UnknownField));
+        // A skipped value must still be well-formed JSON.
+        assert!(matches!(Request::parse(br#"{"x":[1,}"#), Err(ProtocolError::Malformed(_))));
+        assert_eq!(Request::parse(br#"{"cmd":"reset"}"#), Ok(Request::Reset));
+    }
+}

@@ -1,0 +1,319 @@
+//! The [`Session`]: a frame stream, the models and the working memory that answer requests.
+
+use super::{ProtocolError, Query, ReplyTooLong, Request, Response, write_reply};
+use crate::dims::{FEATURES, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
+use crate::element::Element;
+use crate::predictor::RolloutScratch;
+use crate::stream::{FrameStream, StreamConfig, StreamError};
+use crate::weights::{ClassifierWeights, PredictorWeights};
+use crate::window::Window;
+
+/// A [`FrameStream`] plus the models and working memory to answer requests (about 40 KB, most
+/// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). Answering a 25-frame
+/// pipeline command takes about 16 KB of stack on a Cortex-M4F, 5.4 KB of it the [`Window`].
+#[derive(Clone, Debug)]
+pub struct Session<'w, P: Element, C: Element> {
+    predictor: &'w PredictorWeights<P>,
+    classifier: &'w ClassifierWeights<C>,
+    stream: FrameStream,
+    scratch: RolloutScratch,
+    /// `[25][27]`: the last prediction, borrowed by [`Response::Prediction`].
+    prediction: [Frame; ROLLOUT_FRAMES],
+}
+
+impl<'w, P: Element, C: Element> Session<'w, P, C> {
+    /// A session with an empty stream.
+    pub const fn new(
+        predictor: &'w PredictorWeights<P>,
+        classifier: &'w ClassifierWeights<C>,
+        config: StreamConfig,
+    ) -> Self {
+        Self {
+            predictor,
+            classifier,
+            stream: FrameStream::new(config),
+            scratch: RolloutScratch::new(),
+            prediction: [[0.0; FEATURES]; ROLLOUT_FRAMES],
+        }
+    }
+
+    /// The stream of frames received so far.
+    pub fn stream(&self) -> &FrameStream {
+        &self.stream
+    }
+
+    /// Parses and executes one line.
+    ///
+    /// # Errors
+    /// The line's [`ProtocolError`]; the session is then unchanged.
+    pub fn handle(&mut self, line: &[u8]) -> Result<Response<'_>, ProtocolError> {
+        let request = Request::parse(line)?;
+        self.execute(request)
+    }
+
+    /// [`Session::handle`], then [`write_reply`]: writes the reply line (with its `\n`) into
+    /// `reply` and returns its length.
+    ///
+    /// # Errors
+    /// [`ReplyTooLong`] if `reply` is shorter than needed; never with [`REPLY_CAPACITY`](super::REPLY_CAPACITY) bytes.
+    /// The line has been executed all the same (an accepted frame is in the stream): only its
+    /// reply is lost.
+    pub fn handle_line(&mut self, line: &[u8], reply: &mut [u8]) -> Result<usize, ReplyTooLong> {
+        write_reply(&self.handle(line), reply)
+    }
+
+    /// Executes a parsed request.
+    ///
+    /// # Errors
+    /// [`ProtocolError::Stream`]: the frame was rejected, or no window is ready for a command.
+    pub fn execute(&mut self, request: Request) -> Result<Response<'_>, ProtocolError> {
+        match request {
+            Request::Frame { timestamp, joints, valid } => {
+                Ok(Response::Frame(self.stream.push(timestamp, &joints, valid)?))
+            }
+            Request::Query(query) => {
+                // Borrowed from the `Result`: moving it out would put a second 5.4 KB copy on the stack.
+                let window = Window::new(*self.stream.ready_frames()?);
+                let window = window.as_ref().map_err(|e| StreamError::Invalid(*e))?;
+                Ok(self.answer(query, window))
+            }
+            Request::Reset => {
+                self.stream.reset();
+                Ok(Response::Reset)
+            }
+        }
+    }
+
+    fn answer(&mut self, query: Query, window: &Window) -> Response<'_> {
+        let (predictor, classifier) = (self.predictor, self.classifier);
+        let Self { scratch, prediction, .. } = self;
+        let (intention, rollout) = match query {
+            Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
+            Query::Predict { intention, rollout } => (intention, rollout),
+        };
+        let intention = match (intention, rollout) {
+            (Some(intention), true) => {
+                *prediction = predictor.rollout(window, intention, scratch);
+                intention
+            }
+            (None, true) => {
+                let labelled = classifier.rollout_with(predictor, window, scratch);
+                *prediction = labelled.frames;
+                labelled.intention
+            }
+            (given, false) => {
+                let intention = given.unwrap_or_else(|| classifier.classify(window, &mut scratch.forward).intention);
+                let next = predictor.forward(window, intention, &mut scratch.forward);
+                for (dst, src) in prediction.iter_mut().zip(&next) {
+                    *dst = *src;
+                }
+                intention
+            }
+        };
+        let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
+        Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::REPLY_CAPACITY;
+    use super::super::test_lines::{frame, frame_line};
+    use super::*;
+    use crate::window::Intention;
+    use crate::{FRAMES_IN, stream::Slot};
+
+    type TestSession<'w> = Session<'w, f32, f32>;
+
+    struct Models {
+        predictor: Box<PredictorWeights<f32>>,
+        classifier: Box<ClassifierWeights<f32>>,
+    }
+
+    /// Small non-trivial models: the output depends on every input, the classifier says 1.
+    fn models() -> Models {
+        let mut predictor = Box::new(PredictorWeights::<f32>::zeroed(true));
+        for (i, row) in predictor.backbone.fc_in.matrix.weight.iter_mut().enumerate() {
+            for (o, w) in row.iter_mut().enumerate() {
+                *w = ((i * 5 + o * 3) % 7) as f32 * 0.01 - 0.03;
+            }
+        }
+        predictor.backbone.fc_out.matrix.weight = predictor.backbone.fc_in.matrix.weight;
+        predictor.embedding[1] = [0.05; FEATURES];
+        let mut classifier = Box::new(ClassifierWeights::<f32>::zeroed());
+        classifier.backbone = predictor.backbone.clone();
+        classifier.head.logits.bias = [0.25, 0.5];
+        Models { predictor, classifier }
+    }
+
+    fn reply(session: &mut TestSession<'_>, line: &str) -> String {
+        let mut buf = [0u8; REPLY_CAPACITY];
+        let n = session.handle_line(line.as_bytes(), &mut buf).unwrap();
+        String::from_utf8(buf[..n].to_vec()).unwrap()
+    }
+
+    fn ready(models: &Models) -> Box<TestSession<'_>> {
+        let mut session = Box::new(Session::new(&*models.predictor, &*models.classifier, StreamConfig::DEFAULT));
+        for k in 0..FRAMES_IN {
+            let line = frame_line(33 * k as u64, &frame(k));
+            assert_eq!(reply(&mut session, &line), format!("{{\"ok\":\"frame\",\"have\":{},\"valid\":511}}\n", k + 1));
+        }
+        session
+    }
+
+    /// Parses a prediction reply back into frames.
+    fn prediction_of(text: &str) -> (Vec<Frame>, usize) {
+        #[derive(serde::Deserialize)]
+        struct Back {
+            prediction: heapless::Vec<Frame, ROLLOUT_FRAMES>,
+            intention: usize,
+        }
+        let (back, _) = serde_json_core::from_str::<Back>(text.trim_end()).unwrap();
+        (back.prediction.to_vec(), back.intention)
+    }
+
+    fn bits(frames: &[Frame]) -> Vec<u32> {
+        frames.iter().flatten().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn every_bad_line_gets_its_error_and_changes_nothing() {
+        let models = models();
+        let mut session = ready(&models);
+        let good = frame_line(33 * 50, &frame(50));
+        let numbers = |n: usize| vec!["0.5"; n].join(",");
+        let cases: Vec<(String, &str)> = vec![
+            ("this is not json".into(), "malformed"),
+            (good[..good.len() / 2].into(), "malformed"), // torn line
+            (format!("{good}{good}"), "malformed"),       // two messages run together
+            (format!(r#"{{"t":1700,"joints":[NaN,{}]}}"#, numbers(26)), "malformed"),
+            (format!(r#"{{"t":1700,"joints":[Infinity,{}]}}"#, numbers(26)), "malformed"),
+            (format!(r#"{{"t":-5,"joints":[{}]}}"#, numbers(27)), "malformed"),
+            (format!(r#"{{"t":"1700","joints":[{}]}}"#, numbers(27)), "malformed"),
+            (r#"{"t":1700,"joints":"many"}"#.into(), "malformed"),
+            ("[1,2,3]".into(), "malformed"),
+            (format!(r#"{{"t":1700,"joints":[{}],"valid":70000}}"#, numbers(27)), "malformed"),
+            (format!(r#"{{"t":1700,"joints":[null,{}]}}"#, numbers(26)), "bad_number"),
+            (format!(r#"{{"t":1700,"joints":[{},1e39]}}"#, numbers(26)), "bad_number"),
+            (format!(r#"{{"t":1700,"joints":[{},-1e400]}}"#, numbers(26)), "bad_number"),
+            (format!(r#"{{"t":1700,"joints":[{}]}}"#, numbers(26)), "wrong_length"),
+            (format!(r#"{{"t":1700,"joints":[{}]}}"#, numbers(28)), "wrong_length"),
+            (r#"{"t":1700,"joints":[]}"#.into(), "wrong_length"),
+            (format!(r#"{{"joints":[{}]}}"#, numbers(27)), "missing_field"),
+            (r#"{"t":1700}"#.into(), "missing_field"),
+            ("{}".into(), "missing_field"),
+            (format!(r#"{{"t":1700,"joints":[{}],"vaild":1}}"#, numbers(27)), "unknown_field"),
+            (format!(r#"{{"t":1700,"t":1800,"joints":[{}]}}"#, numbers(27)), "duplicate_field"),
+            (format!(r#"{{"t":1700,"joints":[{}],"intention":0}}"#, numbers(27)), "unexpected_field"),
+            (r#"{"cmd":"predict","valid":3}"#.into(), "unexpected_field"),
+            (r#"{"cmd":"reset","frames":25}"#.into(), "unexpected_field"),
+            (format!(r#"{{"t":1700,"joints":[{}],"valid":512}}"#, numbers(27)), "bad_mask"),
+            (frame_line(33 * 49, &frame(50)), "out_of_order"),
+            (frame_line(0, &frame(50)), "out_of_order"),
+            (r#"{"cmd":"dance"}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","intention":2}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","frames":30}"#.into(), "bad_value"),
+        ];
+        let before = session.stream().clone();
+        for (line, code) in &cases {
+            let text = reply(&mut session, line);
+            assert!(text.starts_with(&format!("{{\"error\":\"{code}\",\"detail\":\"")), "{line} → {text}");
+            assert!(text.ends_with("\"}\n"), "{text}");
+            assert_eq!(session.stream(), &before, "{line}");
+        }
+        assert!(reply(&mut session, &good).starts_with("{\"ok\":\"frame\",\"have\":50"));
+    }
+
+    #[test]
+    fn commands_before_fifty_frames_are_not_ready() {
+        let models = models();
+        let mut session = Session::new(&*models.predictor, &*models.classifier, StreamConfig::DEFAULT);
+        reply(&mut session, &frame_line(0, &frame(0)));
+        for cmd in [r#"{"cmd":"predict","intention":0}"#, r#"{"cmd":"predict","frames":25}"#, r#"{"cmd":"classify"}"#] {
+            assert_eq!(reply(&mut session, cmd), "{\"error\":\"not_ready\",\"detail\":\"1 of 50 usable frames\"}\n");
+        }
+    }
+
+    #[test]
+    fn predictions_are_the_models_outputs_to_the_bit() {
+        let models = models();
+        let mut session = ready(&models);
+        let window = session.stream().window().unwrap();
+        let mut scratch = RolloutScratch::new();
+        let (p, c) = (&models.predictor, &models.classifier);
+
+        let next = p.forward(&window, Intention::NonCollaborative, &mut scratch.forward);
+        let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":1}"#));
+        assert_eq!((bits(&got), label), (bits(&next), 1));
+        assert_ne!(next[0], frame(49), "the test predictor must not be trivial");
+
+        let rollout = p.rollout(&window, Intention::Collaborative, &mut scratch);
+        let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":0,"frames":25}"#));
+        assert_eq!((bits(&got), label), (bits(&rollout), 0));
+
+        let class = c.classify(&window, &mut scratch.forward);
+        assert_eq!(class.intention, Intention::NonCollaborative);
+        let next = p.forward(&window, class.intention, &mut scratch.forward);
+        let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#));
+        assert_eq!((bits(&got), label), (bits(&next), 1));
+
+        let labelled = c.rollout_with(&**p, &window, &mut scratch);
+        let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","frames":25}"#));
+        assert_eq!((bits(&got), label), (bits(&labelled.frames), labelled.intention.label()));
+
+        let text = reply(&mut session, r#"{"cmd":"classify"}"#);
+        let expected = format!("{{\"intention\":1,\"logits\":[{:?},{:?}]}}\n", class.logits[0], class.logits[1]);
+        assert_eq!(text, expected);
+    }
+
+    #[test]
+    fn execute_returns_the_prediction_itself() {
+        let models = models();
+        let mut session = ready(&models);
+        let window = session.stream().window().unwrap();
+        let expected = models.predictor.rollout(&window, Intention::Collaborative, &mut RolloutScratch::new());
+        let request = Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true });
+        assert_eq!(
+            session.execute(request),
+            Ok(Response::Prediction { frames: &expected[..], intention: Intention::Collaborative })
+        );
+    }
+
+    #[test]
+    fn reset_empties_the_stream() {
+        let models = models();
+        let mut session = ready(&models);
+        assert_eq!(reply(&mut session, r#"{"cmd":"reset"}"#), "{\"ok\":\"reset\"}\n");
+        assert_eq!(session.stream().have(), 0);
+        assert_eq!(session.stream().slots().next(), None::<Slot>);
+        assert!(reply(&mut session, &frame_line(0, &frame(0))).contains("\"have\":1"));
+    }
+
+    #[test]
+    fn invalid_joints_are_reported_and_bridged() {
+        let models = models();
+        let mut session = ready(&models);
+        let mut f = frame(50);
+        f[3 * crate::RIGHT_WRIST] = 25.0;
+        let line = frame_line(33 * 50, &f).replace('}', r#","valid":510}"#); // nose untracked too
+        assert_eq!(reply(&mut session, &line), "{\"ok\":\"frame\",\"have\":50,\"valid\":446}\n");
+    }
+
+    #[test]
+    fn a_corrupt_history_is_an_invalid_window_error_and_changes_nothing() {
+        let models = models();
+        let mut session = ready(&models);
+        session.stream.corrupt_slot(3, 8, f32::INFINITY);
+        let before = session.stream.clone();
+        let invalid =
+            ProtocolError::Stream(StreamError::Invalid(crate::WindowError::NonFinite { frame: 3, feature: 8 }));
+        for cmd in [r#"{"cmd":"predict","intention":0}"#, r#"{"cmd":"predict","frames":25}"#, r#"{"cmd":"classify"}"#] {
+            assert_eq!(session.handle(cmd.as_bytes()), Err(invalid.clone()), "{cmd}");
+            assert_eq!(session.stream, before);
+            assert!(reply(&mut session, cmd).starts_with("{\"error\":\"invalid_window\",\"detail\":\"history is not"));
+        }
+        assert_eq!(reply(&mut session, r#"{"cmd":"reset"}"#), "{\"ok\":\"reset\"}\n");
+        let mut session = ready(&models);
+        assert!(reply(&mut session, r#"{"cmd":"classify"}"#).starts_with("{\"intention\":1"));
+    }
+}
