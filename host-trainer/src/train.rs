@@ -130,9 +130,24 @@ pub enum TrainError {
         /// Training windows (all of the other class).
         windows: usize,
     },
-    /// A [`BatchPlan`] that does not fit the run: another batch size, too few iterations, or a
-    /// window index beyond the training windows (in any of its iterations).
-    BatchPlan(String),
+    /// A [`BatchPlan`] of another batch size than the run's, or with fewer iterations.
+    PlanDoesNotFit {
+        /// Iterations in the plan.
+        plan_iterations: usize,
+        /// Windows per batch in the plan.
+        plan_batch: usize,
+        /// Iterations of the run.
+        iterations: usize,
+        /// Windows per batch of the run.
+        batch: usize,
+    },
+    /// A [`BatchPlan`] window index beyond the training windows (in any of its iterations).
+    PlanIndexOutOfRange {
+        /// The largest index in the plan.
+        index: usize,
+        /// Training windows.
+        windows: usize,
+    },
     /// The loss became NaN or infinite; training never continues past it.
     NonFinite {
         /// The iteration (0-based).
@@ -151,7 +166,14 @@ impl fmt::Display for TrainError {
             Self::MissingClass { class, windows } => {
                 write!(f, "none of the {windows} training windows has intention {class}: cannot train a classifier")
             }
-            Self::BatchPlan(why) => write!(f, "batch order: {why}"),
+            Self::PlanDoesNotFit { plan_iterations, plan_batch, iterations, batch } => write!(
+                f,
+                "batch order: the plan has {plan_iterations} iteration(s) of {plan_batch} windows; the run needs \
+                 {iterations} iteration(s) of {batch}"
+            ),
+            Self::PlanIndexOutOfRange { index, windows } => {
+                write!(f, "batch order: window index {index}, but there are {windows} training windows")
+            }
             Self::NonFinite { iteration, terms } => {
                 write!(f, "loss is not finite at iteration {iteration} ({terms}); stopping (try a lower --lr)")
             }
@@ -422,18 +444,15 @@ impl BatchPlan {
     /// Checks the plan covers `cfg`'s iterations at its batch size, within `windows` windows.
     fn check(&self, cfg: &TrainConfig, windows: usize) -> Result<(), TrainError> {
         if self.batch != cfg.batch || self.iterations() < cfg.iters {
-            return Err(TrainError::BatchPlan(format!(
-                "the plan has {} iteration(s) of {} windows; the run needs {} iteration(s) of {}",
-                self.iterations(),
-                self.batch,
-                cfg.iters,
-                cfg.batch
-            )));
+            return Err(TrainError::PlanDoesNotFit {
+                plan_iterations: self.iterations(),
+                plan_batch: self.batch,
+                iterations: cfg.iters,
+                batch: cfg.batch,
+            });
         }
         match self.indices.iter().max() {
-            Some(&max) if max >= windows => {
-                Err(TrainError::BatchPlan(format!("window index {max}, but there are {windows} training windows")))
-            }
+            Some(&index) if index >= windows => Err(TrainError::PlanIndexOutOfRange { index, windows }),
             _ => Ok(()),
         }
     }

@@ -253,13 +253,18 @@ fn a_batch_plan_decides_the_batches_and_is_checked() {
     assert_ne!(a.weights, other_window.weights, "the plan's windows were not used");
     assert_ne!(a.weights, other_flag.weights, "the plan's reversal flags were not used");
 
-    let too_short = run(&plan_bytes(&[(&[0, 1], &[0, 1])])).err().map(|e| e.to_string()).unwrap_or_default();
+    let too_short = run(&plan_bytes(&[(&[0, 1], &[0, 1])])).err();
+    let short = Some(TrainError::PlanDoesNotFit { plan_iterations: 1, plan_batch: 2, iterations: 2, batch: 2 });
+    assert_eq!(format!("{too_short:?}"), format!("{short:?}"));
+    let too_short = too_short.map(|e| e.to_string()).unwrap_or_default();
     assert!(
         too_short.contains("the plan has 1 iteration(s) of 2 windows; the run needs 2 iteration(s) of 2"),
         "{too_short}"
     );
     let beyond = run(&plan_bytes(&[(&[0, 1], &[0, 1]), (&[2, 1_000_000], &[1, 0])]));
-    let beyond = beyond.err().map(|e| e.to_string()).unwrap_or_default();
+    let beyond = beyond.err();
+    assert!(matches!(beyond, Some(TrainError::PlanIndexOutOfRange { index: 1_000_000, .. })), "{beyond:?}");
+    let beyond = beyond.map(|e| e.to_string()).unwrap_or_default();
     assert!(beyond.contains("window index 1000000, but there are"), "{beyond}");
     assert_eq!(BatchPlan::from_bytes(&base[1..], 2), Err(BatchPlanError::Length { len: 19, batch: 2 }));
     assert_eq!(BatchPlan::from_bytes(&[], 2), Err(BatchPlanError::Length { len: 0, batch: 2 }));
