@@ -1,0 +1,225 @@
+//! The argument groups several subcommands share: where the trials come from ([`DataArgs`]),
+//! the training recipe ([`RecipeArgs`]) and what to evaluate ([`EvalArgs`]).
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use intentmotion_trainer::loss::LossConfig;
+use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
+
+/// Where the trials come from and which fold is held out.
+#[derive(Args, Clone, Debug)]
+pub struct DataArgs {
+    /// A folder of trial CSVs (generic layout), or the authors' root with `--format iri`.
+    #[arg(long, required_unless_present = "synthetic", conflicts_with = "synthetic")]
+    pub data: Option<PathBuf>,
+    /// Use the built-in synthetic handover trials instead of `--data`.
+    #[arg(long)]
+    pub synthetic: bool,
+    /// Synthetic trials to generate (10 folds).
+    #[arg(long, default_value_t = 200)]
+    pub synthetic_trials: usize,
+    /// Layout of `--data`.
+    #[arg(long, value_enum, default_value_t = Format::Csv)]
+    pub format: Format,
+    /// `file,fold` CSV (generic layout; default: DIR/folds.csv or DIR/../folds.csv if present).
+    #[arg(long)]
+    pub folds: Option<PathBuf>,
+    /// Hold this fold out (train: on the others; eval: on it).
+    #[arg(long)]
+    pub test_fold: Option<usize>,
+}
+
+/// What to evaluate and where the report goes.
+#[derive(Args, Clone, Debug)]
+pub struct EvalArgs {
+    /// Predictor weight file (without it, only the baselines and the classifier are evaluated).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Classifier weight file: intention accuracy / macro-F1, and the rollout with its labels.
+    #[arg(long)]
+    pub classifier: Option<PathBuf>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write the markdown table here (it is printed too).
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
+    /// Write PNG plots (error vs horizon, hand trajectories) into this folder.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Hand joint of the right-hand metrics.
+    #[arg(long, default_value_t = intentmotion_core::RIGHT_WRIST, value_parser = parse_joint)]
+    pub hand: usize,
+    /// Frames between evaluation windows.
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+    /// Threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Evaluate the int8 models: the weights quantized exactly as `INTENTMOTION_WEIGHT_STORAGE=int8`
+    /// quantizes them for the firmware.
+    #[arg(long)]
+    pub int8: bool,
+}
+
+/// Layout of `--data`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Format {
+    /// Generic CSV layout (`t`, 27 joints, `ree_x..z`, `intention`).
+    Csv,
+    /// The authors' `S<k>/<scenario>/*.txt` layout; subjects are the folds.
+    Iri,
+}
+
+/// The training recipe; the defaults are the paper's.
+#[derive(Args, Clone, Debug)]
+pub struct RecipeArgs {
+    /// Train the intention classifier (L_re + L_v + cross-entropy).
+    #[arg(long)]
+    pub classifier: bool,
+    /// Predictor recipe: `full` (embedding + all losses) or `simlpe` (no embedding, L_re + L_v).
+    #[arg(long, value_enum, default_value_t = Recipe::Full)]
+    pub recipe: Recipe,
+    /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c.
+    #[arg(long, value_delimiter = ',')]
+    pub losses: Option<Vec<LossTerm>>,
+    /// Override the recipe's intention embedding.
+    #[arg(long)]
+    pub embedding: Option<bool>,
+    /// Hand joint of L_rer / L_vr / L_c (9-joint order; the authors' code uses 5).
+    #[arg(long, default_value_t = intentmotion_core::RIGHT_WRIST, value_parser = parse_joint)]
+    pub hand: usize,
+    /// End effector frame for L_c: `target` (last target frame, the paper) or `input` (last observed).
+    #[arg(long, value_enum, default_value_t = EeFrame::Target)]
+    pub end_effector: EeFrame,
+    /// Classifier cross-entropy class weights.
+    #[arg(long, value_enum, default_value_t = ClassWeights::None)]
+    pub class_weights: ClassWeights,
+    /// Iterations.
+    #[arg(long, default_value_t = 5000)]
+    pub iters: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    /// Peak learning rate (at iteration 0, or after --warmup; cosine-annealed to --lr-min).
+    #[arg(long, default_value_t = 1e-2)]
+    pub lr: f64,
+    /// Final learning rate.
+    #[arg(long, default_value_t = 1e-5)]
+    pub lr_min: f64,
+    /// Linear learning-rate warm-up over this many iterations (0: none, the paper's recipe).
+    #[arg(long, default_value_t = 0)]
+    pub warmup: usize,
+    /// Adam L2 weight decay.
+    #[arg(long, default_value_t = 1e-4)]
+    pub weight_decay: f32,
+    /// Probability of reversing a training window in time (unused with --batch-order).
+    #[arg(long, default_value_t = 0.5)]
+    pub reverse: f64,
+    /// Seed of the initial weights (unless --init) and of the batch order (unless --batch-order).
+    #[arg(long, default_value_t = 888)]
+    pub seed: u64,
+    /// Frames between training windows.
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+    /// Threads (each computes a shard of every batch).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Start from this weight file instead of the siMLPe initialisation (fine-tuning).
+    #[arg(long)]
+    pub init: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `--recipe`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Recipe {
+    /// IntentMotion: intention embedding, L_re + L_v + L_rer + L_vr + L_c.
+    Full,
+    /// siMLPe: no embedding, L_re + L_v.
+    Simlpe,
+}
+
+/// One of `--losses`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LossTerm {
+    Re,
+    V,
+    Rer,
+    Vr,
+    C,
+}
+
+/// `--end-effector`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum EeFrame {
+    Target,
+    Input,
+}
+
+/// `--class-weights`.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ClassWeights {
+    None,
+    Balanced,
+}
+
+/// A joint index in the 9-joint order.
+pub fn parse_joint(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(j) if j < intentmotion_core::JOINTS => Ok(j),
+        _ => Err(format!(
+            "joint must be 0..{} (9-joint order, 6 = right wrist), not {s:?}",
+            intentmotion_core::JOINTS - 1
+        )),
+    }
+}
+
+impl RecipeArgs {
+    /// The library's training configuration of these arguments.
+    pub fn config(&self) -> TrainConfig {
+        let mut losses = match (self.classifier, self.recipe) {
+            (false, Recipe::Full) => LossConfig::FULL,
+            _ => LossConfig::SIMLPE,
+        };
+        if let Some(terms) = &self.losses {
+            losses = LossConfig {
+                re: terms.contains(&LossTerm::Re),
+                v: terms.contains(&LossTerm::V),
+                rer: terms.contains(&LossTerm::Rer),
+                vr: terms.contains(&LossTerm::Vr),
+                c: terms.contains(&LossTerm::C),
+                ..losses
+            };
+        }
+        losses.hand = self.hand;
+        TrainConfig {
+            iters: self.iters,
+            batch: self.batch,
+            lr_max: self.lr,
+            lr_min: self.lr_min,
+            warmup: self.warmup,
+            weight_decay: self.weight_decay,
+            seed: self.seed,
+            reverse_p: self.reverse,
+            losses,
+            end_effector: match self.end_effector {
+                EeFrame::Target => EndEffectorFrame::LastTarget,
+                EeFrame::Input => EndEffectorFrame::LastInput,
+            },
+            class_weighting: match self.class_weights {
+                ClassWeights::None => ClassWeighting::None,
+                ClassWeights::Balanced => ClassWeighting::Balanced,
+            },
+            threads: self.threads,
+        }
+    }
+
+    /// Whether the predictor has an intention embedding (`--embedding`, else the recipe's).
+    pub fn conditioned(&self) -> bool {
+        self.embedding.unwrap_or(self.recipe == Recipe::Full)
+    }
+}

@@ -1,0 +1,120 @@
+//! `intentmotion demo`, the README's main command: on synthetic data, train briefly, evaluate,
+//! export, predict.
+
+use std::path::{Path, PathBuf};
+
+use intentmotion_core::{ClassifierWeights, FRAMES_IN, Intention, Scratch, Window};
+use intentmotion_trainer::data::{SyntheticConfig, Trial, generate};
+use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
+use intentmotion_trainer::loss::LossConfig;
+use intentmotion_trainer::model_file::load_predictor;
+use intentmotion_trainer::plot;
+use intentmotion_trainer::report::{self, ReportContext};
+use intentmotion_trainer::train::{BatchOrder, TrainConfig, train_classifier, train_predictor};
+
+use super::CliResult;
+use super::output::{model_info, predictor_kind, write_file};
+
+/// The arguments of `demo`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output folder (weights, report, plots).
+    #[arg(long, default_value = "intentmotion-demo")]
+    out: PathBuf,
+    /// Training iterations of each model.
+    #[arg(long, default_value_t = 600)]
+    iters: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 128)]
+    batch: usize,
+    /// Synthetic trials (10 folds; fold 9 is the test fold).
+    #[arg(long, default_value_t = 200)]
+    trials: usize,
+    /// Threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Trains both models on folds 0–8, evaluates them on fold 9, writes everything into `--out`
+/// and predicts from the exported predictor file.
+pub fn run(args: &Args) -> CliResult {
+    const TEST_FOLD: usize = 9;
+    let started = std::time::Instant::now();
+    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    let data = generate(SyntheticConfig { trials: args.trials, ..SyntheticConfig::default() });
+    let (train, test) = data.split(TEST_FOLD)?;
+    eprintln!(
+        "synthetic data: {} training trials, {} test trials (fold {TEST_FOLD})",
+        train.trials.len(),
+        test.trials.len()
+    );
+    let cfg = TrainConfig { iters: args.iters, batch: args.batch, threads: args.threads, ..TrainConfig::default() };
+    eprintln!("training the IntentMotion predictor ({} iterations, batch {})", args.iters, args.batch);
+    let predictor = train_predictor(&train.trials, 1, true, None, &cfg, BatchOrder::Seeded, args.quiet)?;
+    eprintln!("training the intention classifier");
+    let classifier_cfg = TrainConfig { losses: LossConfig::SIMLPE, ..cfg };
+    let classifier = train_classifier(&train.trials, 1, None, &classifier_cfg, BatchOrder::Seeded, args.quiet)?;
+    let (p_path, c_path) = (args.out.join("predictor.imw"), args.out.join("classifier.imw"));
+    write_file(&p_path, &predictor.weights.to_weight_file())?;
+    write_file(&c_path, &classifier.weights.to_weight_file())?;
+    plot::losses(
+        &args.out.join("loss.png"),
+        &[("predictor".to_string(), &predictor.history), ("classifier".to_string(), &classifier.history)],
+    )?;
+    let models = Models { predictor: Some(&predictor.weights), classifier: Some(&classifier.weights) };
+    let ctx = ReportContext {
+        models: serde_json::json!({
+            "predictor": model_info(&p_path, predictor_kind(&predictor.weights), predictor.weights.parameters(), "f32"),
+            "classifier": model_info(&c_path, "classifier", ClassifierWeights::<f32>::PARAMETERS, "f32"),
+        }),
+        data: format!("synthetic: {} trials, test fold {TEST_FOLD}", args.trials),
+        test_fold: Some(TEST_FOLD),
+        hand: intentmotion_core::RIGHT_WRIST,
+    };
+    let table = write_evaluation(&args.out, &test.trials, models, &ctx)?;
+    // Predict from the exported file, as a user of the weights would.
+    let exported = load_predictor(&p_path)?;
+    let first = test.trials.first().ok_or("no test trial")?;
+    let window =
+        Window::from_flat(first.frames.get(..FRAMES_IN).ok_or("test trial shorter than 50 frames")?.as_flattened())?;
+    let next = exported.forward(&window, Intention::Collaborative, &mut Box::new(Scratch::new()));
+    let hand = intentmotion_core::RIGHT_WRIST;
+    println!("{table}");
+    println!(
+        "predict ({}, frames 0..50): right hand at frame 59 ≈ ({:.3}, {:.3}, {:.3}) m",
+        first.name,
+        next[9][3 * hand],
+        next[9][3 * hand + 1],
+        next[9][3 * hand + 2]
+    );
+    println!(
+        "training: predictor loss {:.4} → {:.4}, classifier loss {:.4} → {:.4}; wrote {} in {:.0} s",
+        predictor.history.head_mean(20),
+        predictor.history.tail_mean(20),
+        classifier.history.head_mean(20),
+        classifier.history.tail_mean(20),
+        args.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Evaluates `test` and writes `report.json`, `report.md` and the plots into `dir`; returns the
+/// markdown table.
+fn write_evaluation(
+    dir: &Path,
+    test: &[Trial],
+    models: Models<'_>,
+    ctx: &ReportContext,
+) -> Result<String, Box<dyn std::error::Error>> {
+    let folds = evaluate(test, models, &EvalConfig { hand: ctx.hand, ..EvalConfig::default() })?;
+    let table = report::markdown(&folds);
+    write_file(&dir.join("report.json"), serde_json::to_string_pretty(&report::report_json(ctx, &folds))?.as_bytes())?;
+    write_file(&dir.join("report.md"), table.as_bytes())?;
+    plot::horizon(&dir.join("error_vs_horizon.png"), &report::horizon_curves(&folds))?;
+    plot::trajectories(&dir.join("right_hand_trajectories.png"), &folds)?;
+    Ok(table)
+}

@@ -1,0 +1,62 @@
+//! `intentmotion eval`: a predictor (and classifier) evaluated with 25-frame rollouts, and the
+//! baselines.
+
+use intentmotion_core::ClassifierWeights;
+use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
+use intentmotion_trainer::model_file::{load_classifier, load_predictor};
+use intentmotion_trainer::plot;
+use intentmotion_trainer::report::{self, ReportContext};
+
+use super::CliResult;
+use super::args::{DataArgs, EvalArgs};
+use super::data::evaluation_trials;
+use super::output::{model_info, predictor_kind, write_file};
+
+/// The arguments of `eval`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    data: DataArgs,
+    #[command(flatten)]
+    eval: EvalArgs,
+}
+
+/// Evaluates, prints the markdown table and writes the reports and plots asked for.
+pub fn run(args: &Args) -> CliResult {
+    let Args { data, eval } = args;
+    let (trials, line) = evaluation_trials(data)?;
+    eprintln!("{line}");
+    let predictor = eval.weights.as_deref().map(load_predictor).transpose()?;
+    let classifier = eval.classifier.as_deref().map(load_classifier).transpose()?;
+    let cfg = EvalConfig { hand: eval.hand, stride: eval.stride, threads: eval.threads, ..EvalConfig::default() };
+    let folds = if eval.int8 {
+        let predictor = predictor.as_deref().map(|p| Box::new(p.quantize()));
+        let classifier = classifier.as_deref().map(|c| Box::new(c.quantize()));
+        evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?
+    } else {
+        evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?
+    };
+    let storage = if eval.int8 { "int8" } else { "f32" };
+    let mut info = serde_json::Map::new();
+    if let (Some(path), Some(p)) = (&eval.weights, &predictor) {
+        info.insert("predictor".into(), model_info(path, predictor_kind(p), p.parameters(), storage));
+    }
+    if let (Some(path), Some(_)) = (&eval.classifier, &classifier) {
+        info.insert("classifier".into(), model_info(path, "classifier", ClassifierWeights::<f32>::PARAMETERS, storage));
+    }
+    let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: eval.hand };
+    let table = report::markdown(&folds);
+    println!("{table}");
+    if let Some(path) = &eval.json {
+        write_file(path, serde_json::to_string_pretty(&report::report_json(&ctx, &folds))?.as_bytes())?;
+    }
+    if let Some(path) = &eval.markdown {
+        write_file(path, table.as_bytes())?;
+    }
+    if let Some(dir) = &eval.plots {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        plot::horizon(&dir.join("error_vs_horizon.png"), &report::horizon_curves(&folds))?;
+        plot::trajectories(&dir.join("right_hand_trajectories.png"), &folds)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,42 @@
+//! `intentmotion export`: a weight file checked and written out again.
+
+use std::path::PathBuf;
+
+use intentmotion_core::ModelKind;
+use intentmotion_trainer::model_file::{load_classifier, load_predictor};
+
+use super::CliResult;
+use super::output::write_file;
+
+/// The arguments of `export`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The weight file to read (predictor or classifier).
+    #[arg(long)]
+    weights: PathBuf,
+    /// The weight file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Write int8 weights (per-output-channel scales), as `INTENTMOTION_WEIGHT_STORAGE=int8` builds them.
+    #[arg(long)]
+    int8: bool,
+}
+
+/// Reads the weight file (either kind) and writes it with f32 or int8 storage.
+pub fn run(args: &Args) -> CliResult {
+    let (weights, output, int8) = (&args.weights, &args.output, args.int8);
+    let bytes = std::fs::read(weights).map_err(|e| format!("{}: {e}", weights.display()))?;
+    let header = intentmotion_core::format::read_header(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?;
+    let out = match (header.kind, int8) {
+        (ModelKind::Classifier, false) => load_classifier(weights)?.to_weight_file(),
+        (ModelKind::Classifier, true) => load_classifier(weights)?.quantize().to_weight_file(),
+        (ModelKind::Predictor | ModelKind::PredictorNoIntention, false) => load_predictor(weights)?.to_weight_file(),
+        (ModelKind::Predictor | ModelKind::PredictorNoIntention, true) => {
+            load_predictor(weights)?.quantize().to_weight_file()
+        }
+    };
+    write_file(output, &out)?;
+    let storage = if int8 { "int8" } else { "f32" };
+    eprintln!("{}: {:?} → {} ({storage}, {} bytes)", weights.display(), header.kind, output.display(), out.len());
+    Ok(())
+}

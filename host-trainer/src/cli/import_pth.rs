@@ -1,0 +1,35 @@
+//! `intentmotion import-pth`: an authors' PyTorch checkpoint → a weight file.
+
+use std::path::PathBuf;
+
+use intentmotion_core::ClassifierWeights;
+use intentmotion_trainer::import::{ImportedModel, import};
+use intentmotion_trainer::pth;
+
+use super::CliResult;
+use super::output::write_file;
+
+/// The arguments of `import-pth`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The checkpoint.
+    checkpoint: PathBuf,
+    /// The weight file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// Converts the checkpoint and writes the weight file.
+pub fn run(args: &Args) -> CliResult {
+    let Args { checkpoint, output } = args;
+    let state_dict = pth::read_state_dict(checkpoint)?;
+    let (bytes, what, params) = match import(state_dict).map_err(|e| format!("{}: {e}", checkpoint.display()))? {
+        ImportedModel::Predictor(w) => (w.to_weight_file(), format!("{:?}", w.kind()), w.parameters()),
+        ImportedModel::Classifier(w) => {
+            (w.to_weight_file(), "Classifier".to_string(), ClassifierWeights::<f32>::PARAMETERS)
+        }
+    };
+    write_file(output, &bytes)?;
+    eprintln!("{}: {what}, {params} parameters → {} ({} bytes)", checkpoint.display(), output.display(), bytes.len());
+    Ok(())
+}

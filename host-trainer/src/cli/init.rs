@@ -1,0 +1,44 @@
+//! `intentmotion init`: a freshly initialised model.
+
+use std::path::PathBuf;
+
+use clap::ValueEnum;
+use intentmotion_trainer::init;
+
+use super::CliResult;
+use super::output::write_file;
+
+/// The arguments of `init`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which model.
+    #[arg(long, value_enum)]
+    kind: InitKind,
+    /// RNG seed.
+    #[arg(long, default_value_t = 888)]
+    seed: u64,
+    /// The weight file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// `--kind`.
+#[derive(Clone, Copy, ValueEnum)]
+enum InitKind {
+    /// IntentMotion predictor with intention embedding.
+    Predictor,
+    /// siMLPe predictor without intention.
+    PredictorNoIntention,
+    /// Intention classifier.
+    Classifier,
+}
+
+/// Writes the seeded model of `--kind`.
+pub fn run(args: &Args) -> CliResult {
+    let bytes = match args.kind {
+        InitKind::Predictor => init::predictor(args.seed, true).to_weight_file(),
+        InitKind::PredictorNoIntention => init::predictor(args.seed, false).to_weight_file(),
+        InitKind::Classifier => init::classifier(args.seed).to_weight_file(),
+    };
+    write_file(&args.output, &bytes)
+}

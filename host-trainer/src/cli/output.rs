@@ -1,0 +1,28 @@
+//! What the subcommands write: files, CSV rows of numbers, and the model entries of reports.
+
+use std::path::Path;
+
+use intentmotion_core::PredictorWeights;
+
+use super::CliResult;
+
+/// Writes `bytes` to `path`; the error names the file.
+pub fn write_file(path: &Path, bytes: &[u8]) -> CliResult {
+    std::fs::write(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Values joined by commas, each in the shortest form that parses back to the same f32.
+pub fn join(values: &[f32]) -> String {
+    values.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",")
+}
+
+/// `{"file", "kind", "parameters", "storage"}` of a loaded model.
+pub fn model_info(path: &Path, kind: &str, parameters: usize, storage: &str) -> serde_json::Value {
+    serde_json::json!({ "file": path.display().to_string(), "kind": kind, "parameters": parameters, "storage": storage })
+}
+
+/// The kind of a predictor as reports and messages name it.
+pub fn predictor_kind(p: &PredictorWeights<f32>) -> &'static str {
+    if p.conditioned { "IntentMotion predictor" } else { "siMLPe predictor" }
+}

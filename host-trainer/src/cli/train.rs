@@ -1,0 +1,71 @@
+//! `intentmotion train`: a predictor or the intention classifier trained on the trials of `--data`.
+
+use std::path::PathBuf;
+
+use intentmotion_trainer::model_file::{load_classifier, load_predictor};
+use intentmotion_trainer::report;
+use intentmotion_trainer::train::{BatchOrder, BatchPlan, train_classifier, train_predictor};
+
+use super::CliResult;
+use super::args::{DataArgs, RecipeArgs};
+use super::data::training_trials;
+use super::output::{predictor_kind, write_file};
+
+/// The arguments of `train`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    data: DataArgs,
+    #[command(flatten)]
+    recipe: RecipeArgs,
+    /// The weight file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Also write the loss history (JSON) here.
+    #[arg(long)]
+    history: Option<PathBuf>,
+    /// Train on the batches and reversals in this file instead of the seeded ones (layout:
+    /// `BatchPlan` in the library docs; made by `host-trainer/tools/pytorch_lockstep.py order`).
+    #[arg(long)]
+    batch_order: Option<PathBuf>,
+}
+
+/// Trains, writes the weight file (and the history), and reports the run on stderr.
+pub fn run(args: &Args) -> CliResult {
+    let Args { data, recipe, output, history, batch_order } = args;
+    let (trials, line) = training_trials(data)?;
+    eprintln!("{line}");
+    let cfg = recipe.config();
+    let plan = match batch_order {
+        Some(path) => {
+            let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            Some(BatchPlan::from_bytes(&bytes, cfg.batch).map_err(|e| format!("{}: {e}", path.display()))?)
+        }
+        None => None,
+    };
+    let order = plan.as_ref().map_or(BatchOrder::Seeded, BatchOrder::Planned);
+    let (bytes, history_data, what) = if recipe.classifier {
+        let init = recipe.init.as_deref().map(load_classifier).transpose()?;
+        let t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
+        (t.weights.to_weight_file(), t.history, format!("classifier, {} windows", t.windows))
+    } else {
+        let init = recipe.init.as_deref().map(load_predictor).transpose()?;
+        let t =
+            train_predictor(&trials, recipe.stride, recipe.conditioned(), init.as_deref(), &cfg, order, recipe.quiet)?;
+        (t.weights.to_weight_file(), t.history, format!("{}, {} windows", predictor_kind(&t.weights), t.windows))
+    };
+    write_file(output, &bytes)?;
+    if let Some(path) = history {
+        write_file(path, report::history_json(&history_data).to_string().as_bytes())?;
+    }
+    eprintln!(
+        "{what}: {} iterations in {:.1} s ({:.2} it/s), loss {:.4} → {:.4}; wrote {}",
+        history_data.total.len(),
+        history_data.seconds,
+        history_data.total.len() as f64 / history_data.seconds.max(1e-9),
+        history_data.head_mean(50),
+        history_data.tail_mean(50),
+        output.display()
+    );
+    Ok(())
+}
