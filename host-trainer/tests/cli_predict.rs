@@ -117,6 +117,73 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A predictor without an intention embedding (siMLPe) predicts without `--intention` and
+/// refuses one; a predictor with an embedding needs `--intention`, or `--classifier` to choose it.
+#[test]
+fn predict_takes_an_intention_only_with_an_embedding() {
+    let dir = temp_dir("intention");
+    let (simlpe, p, c, w) = (dir.join("simlpe.imw"), dir.join("p.imw"), dir.join("c.imw"), dir.join("w.csv"));
+    let train = [
+        "train",
+        "--synthetic",
+        "--synthetic-trials",
+        "20",
+        "--recipe",
+        "simlpe",
+        "--iters",
+        "2",
+        "--batch",
+        "4",
+        "--stride",
+        "20",
+        "--quiet",
+        "-o",
+        path(&simlpe),
+    ];
+    let out = intentmotion(&train);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(intentmotion(&["init", "--kind", "predictor", "-o", path(&p)]).status.success());
+    assert!(intentmotion(&["init", "--kind", "classifier", "-o", path(&c)]).status.success());
+    let rows = walking_window();
+    std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
+    let predict = |weights: &Path, extra: &[&str]| {
+        intentmotion(&[&["predict", "--weights", path(weights), "--window", path(&w)], extra].concat())
+    };
+
+    // siMLPe: no --intention; the rollout's first 10 frames are the one forward.
+    let rollout = predict(&simlpe, &["--frames", "25"]);
+    assert!(rollout.status.success(), "{}", String::from_utf8_lossy(&rollout.stderr));
+    let forward = predict(&simlpe, &[]);
+    assert!(forward.status.success(), "{}", String::from_utf8_lossy(&forward.stderr));
+    let (rollout, forward) = (stdout_rows(&rollout), stdout_rows(&forward));
+    assert_eq!((rollout.len(), forward.len()), (25, 10));
+    assert!(rollout.iter().all(|row| row.len() == 27 && row.iter().all(|v| v.parse::<f32>().is_ok())));
+    assert_eq!(rollout[..10], forward[..]);
+    assert_fails_with(
+        &predict(&simlpe, &["--intention", "0"]),
+        "siMLPe predictor (no intention embedding) takes no --intention",
+    );
+    assert_fails_with(&predict(&simlpe, &["--classifier", path(&c)]), "takes no --classifier");
+
+    // IntentMotion: --intention or --classifier, not neither and not both.
+    assert_fails_with(&predict(&p, &["--frames", "25"]), "needs --intention 0 (collaborative) or 1");
+    assert_fails_with(&predict(&p, &["--intention", "0", "--classifier", path(&c)]), "cannot be used with");
+    let class = stdout_rows(&intentmotion(&["classify", "--weights", path(&c), "--window", path(&w)]))[1][1].clone();
+    let chosen = predict(&p, &["--classifier", path(&c)]);
+    assert!(chosen.status.success(), "{}", String::from_utf8_lossy(&chosen.stderr));
+    assert!(String::from_utf8_lossy(&chosen.stderr).contains(&format!("intention chosen by the classifier: {class}")));
+    assert_eq!(stdout_rows(&chosen), stdout_rows(&predict(&p, &["--intention", &class])));
+    let chosen = predict(&p, &["--classifier", path(&c), "--frames", "25"]);
+    assert!(
+        String::from_utf8_lossy(&chosen.stderr).contains("mode of 3"),
+        "{}",
+        String::from_utf8_lossy(&chosen.stderr)
+    );
+    assert_eq!(stdout_rows(&chosen).len(), 25);
+    assert_fails_with(&predict(&p, &["--classifier", path(&p)]), "expected a classifier");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn shared() -> PathBuf {
     std::env::var_os("INTENTMOTION_SHARED")
         .map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared")), PathBuf::from)

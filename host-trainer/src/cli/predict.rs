@@ -1,10 +1,13 @@
 //! `intentmotion predict`: the next 10 or 25 frames of a window, as CSV.
+//!
+//! The intention is `--intention`, or the classifier's (`--classifier`) for a predictor with an
+//! intention embedding; a predictor without one (siMLPe) takes neither.
 
 use std::io::Write as _;
 use std::path::PathBuf;
 
-use intentmotion_core::{Frame, Intention, RolloutScratch, Scratch};
-use intentmotion_trainer::model_file::{load_predictor, load_window};
+use intentmotion_core::{ClassifierWeights, Frame, Intention, RolloutScratch, Scratch};
+use intentmotion_trainer::model_file::{load_classifier, load_predictor, load_window};
 
 use super::CliResult;
 use super::output::join;
@@ -18,9 +21,13 @@ pub struct Args {
     /// Window CSV: 50 rows × 27 values, oldest first.
     #[arg(long)]
     window: PathBuf,
-    /// 0 collaborative, 1 non-collaborative.
+    /// 0 collaborative, 1 non-collaborative; needed unless --classifier, refused by a siMLPe predictor (no
+    /// intention embedding).
     #[arg(long, value_parser = parse_intention)]
-    intention: Intention,
+    intention: Option<Intention>,
+    /// Let this intention classifier choose the intention (with --frames 25: at each of the 3 rollout steps).
+    #[arg(long, conflicts_with = "intention")]
+    classifier: Option<PathBuf>,
     /// 10 (one forward) or 25 (autoregressive rollout).
     #[arg(long, default_value_t = 10, value_parser = parse_frames)]
     frames: usize,
@@ -44,14 +51,63 @@ fn parse_frames(s: &str) -> Result<usize, String> {
     }
 }
 
-/// Prints the predicted frames, one CSV row of 27 values each.
+/// Where the intention comes from, once the flags are checked against the predictor.
+enum IntentionSource {
+    /// `--intention`; for a predictor without an embedding, which ignores it, any.
+    Given(Intention),
+    /// `--classifier`: the classifier labels the window (each rollout step's window).
+    Classifier(Box<ClassifierWeights<f32>>),
+}
+
+impl IntentionSource {
+    /// The source `args` give a predictor with (`conditioned`) or without an intention embedding.
+    fn of(args: &Args, conditioned: bool) -> Result<Self, Box<dyn std::error::Error>> {
+        let weights = args.weights.display();
+        match (conditioned, args.intention, &args.classifier) {
+            (true, Some(intention), _) => Ok(Self::Given(intention)),
+            (true, None, Some(path)) => Ok(Self::Classifier(load_classifier(path)?)),
+            (true, None, None) => Err(format!(
+                "{weights}: an IntentMotion predictor (with an intention embedding) needs --intention 0 \
+                 (collaborative) or 1 (non-collaborative), or --classifier FILE to let a classifier choose"
+            )
+            .into()),
+            (false, None, None) => Ok(Self::Given(Intention::Collaborative)),
+            (false, given, _) => {
+                let flag = if given.is_some() { "--intention" } else { "--classifier" };
+                Err(format!("{weights}: a siMLPe predictor (no intention embedding) takes no {flag}; leave it out")
+                    .into())
+            }
+        }
+    }
+}
+
+/// Prints the predicted frames, one CSV row of 27 values each (and the classifier's choice on
+/// stderr).
 pub fn run(args: &Args) -> CliResult {
     let predictor = load_predictor(&args.weights)?;
+    let source = IntentionSource::of(args, predictor.conditioned)?;
     let window = load_window(&args.window)?;
-    let rows: Vec<Frame> = if args.frames == 25 {
-        predictor.rollout(&window, args.intention, &mut Box::new(RolloutScratch::new())).to_vec()
-    } else {
-        predictor.forward(&window, args.intention, &mut Box::new(Scratch::new())).to_vec()
+    let rollout = args.frames == 25;
+    let rows: Vec<Frame> = match (source, rollout) {
+        (IntentionSource::Given(intention), true) => {
+            predictor.rollout(&window, intention, &mut Box::new(RolloutScratch::new())).to_vec()
+        }
+        (IntentionSource::Given(intention), false) => {
+            predictor.forward(&window, intention, &mut Box::new(Scratch::new())).to_vec()
+        }
+        (IntentionSource::Classifier(classifier), true) => {
+            let labelled = classifier.rollout_with(&predictor, &window, &mut Box::new(RolloutScratch::new()));
+            let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
+            let mode = labelled.intention.label();
+            eprintln!("intention chosen by the classifier at the 3 steps: {}; mode of 3: {mode}", steps.join(","));
+            labelled.frames.to_vec()
+        }
+        (IntentionSource::Classifier(classifier), false) => {
+            let mut scratch = Box::new(Scratch::new());
+            let intention = classifier.classify(&window, &mut scratch).intention;
+            eprintln!("intention chosen by the classifier: {}", intention.label());
+            predictor.forward(&window, intention, &mut scratch).to_vec()
+        }
     };
     let mut out = std::io::stdout().lock();
     for row in rows {
