@@ -368,10 +368,10 @@ fn write_stream(src: &mut String) -> BuildResult {
     let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, &mut scratch);
     let line = "{\"frames\":25,\"cmd\":\"predict\",\"intention\":1}";
     expect(&mut s, line, "predict 25 frames, intention 1", &rollout, Intention::NonCollaborative)?;
-    let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, &mut scratch);
-    let line = "{\"cmd\":\"predict\",\"frames\":25}";
-    expect(&mut s, line, "pipeline: classifier picks the intention", &labelled.frames, labelled.intention)?;
     let class = CLASSIFIER.classify(&window, &mut intentmotion::Scratch::new());
+    let pipeline = PREDICTOR.rollout(&window, class.intention, &mut scratch);
+    let line = "{\"cmd\":\"predict\",\"frames\":25}";
+    expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
     let mut want = String::from("Expect::Classification { logits: ");
     bits(&mut want, &class.logits)?;
     write!(want, ", intention: {} }}", class.intention.label())?;

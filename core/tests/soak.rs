@@ -363,9 +363,9 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                                 i
                             }
                             (None, true) => {
-                                let labelled = classifier.rollout_with(&*predictor, &window, s);
-                                frames = labelled.frames;
-                                labelled.intention
+                                let i = classifier.classify(&window, &mut forward).intention;
+                                frames = predictor.rollout(&window, i, s);
+                                i
                             }
                             (given, false) => {
                                 let i = given.unwrap_or_else(|| classifier.classify(&window, &mut forward).intention);

@@ -97,9 +97,12 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
                 intention
             }
             (None, true) => {
-                let labelled = classifier.rollout_with(predictor, window, scratch);
-                *prediction = labelled.frames;
-                labelled.intention
+                // The classifier on the observed window, then one 25-frame prediction (one forward
+                // for a one-shot predictor): each model runs once. The paper's mode of 3 over the
+                // rollout steps (`ClassifierWeights::rollout_with`) scores lower on dhd-handover.
+                let intention = classifier.classify(window, &mut scratch.forward).intention;
+                *prediction = predictor.rollout(window, intention, scratch);
+                intention
             }
             (given, false) => {
                 let intention = given.unwrap_or_else(|| classifier.classify(window, &mut scratch.forward).intention);
@@ -257,9 +260,9 @@ mod tests {
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#));
         assert_eq!((bits(&got), label), (bits(&next), 1));
 
-        let labelled = c.rollout_with(&**p, &window, &mut scratch);
+        let rollout = p.rollout(&window, class.intention, &mut scratch);
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","frames":25}"#));
-        assert_eq!((bits(&got), label), (bits(&labelled.frames), labelled.intention.label()));
+        assert_eq!((bits(&got), label), (bits(&rollout), 1));
 
         let text = reply(&mut session, r#"{"cmd":"classify"}"#);
         let expected = format!("{{\"intention\":1,\"logits\":[{:?},{:?}]}}\n", class.logits[0], class.logits[1]);
