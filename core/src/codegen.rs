@@ -69,8 +69,8 @@ fn write_matrix<E: Element, const IN: usize, const OUT: usize>(
     krate: &str,
     matrix: &Matrix<E, IN, OUT>,
 ) -> fmt::Result {
-    let Matrix { weight, scales, shifts } = matrix;
-    write!(out, "{krate}::Matrix {{ weight: {weight:?}, scales: {scales:?}, shifts: {shifts:?} }}")
+    let Matrix { weight, scales } = matrix;
+    write!(out, "{krate}::Matrix {{ weight: {weight:?}, scales: {scales:?} }}")
 }
 
 #[cfg(test)]
@@ -79,9 +79,9 @@ mod tests {
 
     #[test]
     fn floats_are_written_in_round_trip_form() {
-        let m = Matrix::<f32, 1, 3> { weight: [[1e-8, -0.1, 3.0]], scales: (), shifts: () };
+        let m = Matrix::<f32, 1, 3> { weight: [[1e-8, -0.1, 3.0]], scales: () };
         let mut s = String::new();
         write_matrix(&mut s, "k", &m).unwrap();
-        assert_eq!(s, "k::Matrix { weight: [[1e-8, -0.1, 3.0]], scales: (), shifts: () }");
+        assert_eq!(s, "k::Matrix { weight: [[1e-8, -0.1, 3.0]], scales: () }");
     }
 }

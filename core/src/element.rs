@@ -1,20 +1,16 @@
-//! Weight element storage: `f32`, or `i8` with one bf16 scale per output channel and one
-//! power-of-two shift per input row.
+//! Weight element storage: `f32`, or `i8` with one bf16 scale per output channel.
 //!
 //! Every layer is generic over [`Element`], so there is one forward pass for both storages.
 //! The two storages differ in three places only:
 //! - how a stored weight turns into the factor a product multiplies by ([`Element::widen`],
-//!   [`Element::input_factor`], [`Element::rescale`]);
+//!   [`Element::rescale`]);
 //! - the temporal layers' product: f32 tables run the f32 kernel of [`crate::linear`], int8
 //!   tables the integer kernel of [`crate::qmatmul`] (int16 activations, exact i32 sums), chosen
 //!   through [`Element::as_int8`];
 //! - how their tensors are visited by a reader or writer ([`Element::visit`]).
 //!
-//! **int8 scheme.** `W[i][o] ≈ q[i][o] · scale[o] · 2^-shift[i]` with `|q| ≤ 127`: the scale
-//! follows each output channel's largest weight, the shift lifts input rows whose weights are all
-//! small (the DC coefficient's row, which multiplies the largest activations) into the int8 range,
-//! so that their rounding error is `2^shift` times smaller (see [`crate::quantize`]). A product
-//! applies `2^-shift[i]` to the activations (exact: a power of two) and `scale[o]` to its outputs.
+//! **int8 scheme.** `W[i][o] ≈ q[i][o] · scale[o]` with `|q| ≤ 127`, the scale following each
+//! output channel's largest weight (see [`crate::quantize`]).
 //!
 //! Scales are stored as bf16 (the upper 16 bits of an f32): the quantizer picks a scale that is
 //! exactly representable, so nothing is lost, and the 2-byte scales keep the int8 predictor's
@@ -28,7 +24,7 @@
 pub enum Storage {
     /// 4-byte floats.
     F32 = 0,
-    /// Symmetric int8 with one bf16 scale per output channel and one shift per input row.
+    /// Symmetric int8 with one bf16 scale per output channel.
     Int8 = 1,
 }
 
@@ -51,34 +47,20 @@ pub trait TensorVisitor {
     /// # Errors
     /// The visitor's own (truncated input, negative or non-finite scale).
     fn bf16s(&mut self, values: &mut [u16]) -> Result<(), Self::Error>;
-    /// One tensor of input-row shifts.
-    ///
-    /// # Errors
-    /// The visitor's own (truncated input, shift above [`MAX_SHIFT`]).
-    fn shifts(&mut self, values: &mut [u8]) -> Result<(), Self::Error>;
 }
-
-/// The largest input-row shift: `2^-7` keeps every shifted activation a normal float.
-pub const MAX_SHIFT: u8 = 7;
 
 /// How a weight element is stored and turned back into an `f32` factor.
 pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     /// Per-output-channel scales of a layer with `N` outputs: `()` for f32, bf16 bits for i8.
     type Scales<const N: usize>: Copy + PartialEq + core::fmt::Debug + Send + Sync;
-    /// Per-input-row shifts of a layer with `N` inputs: `()` for f32, `[u8; N]` for i8.
-    type Shifts<const N: usize>: Copy + PartialEq + core::fmt::Debug + Send + Sync;
     /// The zero element.
     const ZERO: Self;
     /// The weight-file storage tag of this element type.
     const STORAGE: Storage;
-    /// The element as the f32 factor the kernel multiplies by (before scale and shift).
+    /// The element as the f32 factor the kernel multiplies by (before the per-channel scale).
     fn widen(self) -> f32;
     /// Scales of an all-zero layer.
     fn unit_scales<const N: usize>() -> Self::Scales<N>;
-    /// Shifts of an all-zero layer (all 0).
-    fn unit_shifts<const N: usize>() -> Self::Shifts<N>;
-    /// `2^-shift[i]`, the factor of input row `i`'s activations (1 for f32).
-    fn input_factor<const N: usize>(shifts: &Self::Shifts<N>, i: usize) -> f32;
     /// Applies the per-output-channel scales to one accumulated output row.
     fn rescale<const N: usize>(row: &mut [f32; N], scales: &Self::Scales<N>);
     /// A matrix's parts as int8: `Some` for i8 storage, `None` for f32 (which products use to
@@ -86,23 +68,20 @@ pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     fn as_int8<'a, const IN: usize, const OUT: usize>(
         weight: &'a [[Self; OUT]; IN],
         scales: &'a Self::Scales<OUT>,
-        shifts: &'a Self::Shifts<IN>,
     ) -> Option<Int8Matrix<'a, IN, OUT>>;
-    /// Visits one matrix's elements, then its scales, then its shifts (see [`crate::format`]).
+    /// Visits one matrix's elements, then its scales (see [`crate::format`]).
     ///
     /// # Errors
     /// The visitor's.
-    fn visit<V: TensorVisitor, const IN: usize, const OUT: usize>(
+    fn visit<V: TensorVisitor, const OUT: usize>(
         elements: &mut [Self],
         scales: &mut Self::Scales<OUT>,
-        shifts: &mut Self::Shifts<IN>,
         visitor: &mut V,
     ) -> Result<(), V::Error>;
 }
 
 impl Element for f32 {
     type Scales<const N: usize> = ();
-    type Shifts<const N: usize> = ();
     const ZERO: Self = 0.0;
     const STORAGE: Storage = Storage::F32;
 
@@ -113,13 +92,6 @@ impl Element for f32 {
 
     fn unit_scales<const N: usize>() {}
 
-    fn unit_shifts<const N: usize>() {}
-
-    #[inline(always)]
-    fn input_factor<const N: usize>(_shifts: &(), _i: usize) -> f32 {
-        1.0
-    }
-
     #[inline(always)]
     fn rescale<const N: usize>(_row: &mut [f32; N], _scales: &()) {}
 
@@ -127,17 +99,11 @@ impl Element for f32 {
     fn as_int8<'a, const IN: usize, const OUT: usize>(
         _: &'a [[f32; OUT]; IN],
         _: &'a (),
-        _: &'a (),
     ) -> Option<Int8Matrix<'a, IN, OUT>> {
         None
     }
 
-    fn visit<V: TensorVisitor, const IN: usize, const OUT: usize>(
-        elements: &mut [f32],
-        _: &mut (),
-        _: &mut (),
-        v: &mut V,
-    ) -> Result<(), V::Error> {
+    fn visit<V: TensorVisitor, const OUT: usize>(elements: &mut [f32], _: &mut (), v: &mut V) -> Result<(), V::Error> {
         v.f32s(elements)
     }
 }
@@ -149,8 +115,6 @@ pub struct Int8Matrix<'a, const IN: usize, const OUT: usize> {
     pub weight: &'a [[i8; OUT]; IN],
     /// `[OUT]` bf16 scales.
     pub scales: &'a [u16; OUT],
-    /// `[IN]` input-row shifts.
-    pub shifts: &'a [u8; IN],
 }
 
 /// The f32 whose upper 16 bits are `bits` (a bf16 value, exactly).
@@ -159,15 +123,8 @@ pub fn bf16_to_f32(bits: u16) -> f32 {
     f32::from_bits(u32::from(bits) << 16)
 }
 
-/// `2^-shift` exactly, for `shift ≤ 127`.
-#[inline(always)]
-pub fn pow2_neg(shift: u8) -> f32 {
-    f32::from_bits(u32::from(127u8.saturating_sub(shift)) << 23)
-}
-
 impl Element for i8 {
     type Scales<const N: usize> = [u16; N];
-    type Shifts<const N: usize> = [u8; N];
     const ZERO: Self = 0;
     const STORAGE: Storage = Storage::Int8;
 
@@ -178,15 +135,6 @@ impl Element for i8 {
 
     fn unit_scales<const N: usize>() -> [u16; N] {
         [0x3F80; N] // 1.0
-    }
-
-    fn unit_shifts<const N: usize>() -> [u8; N] {
-        [0; N]
-    }
-
-    #[inline(always)]
-    fn input_factor<const N: usize>(shifts: &[u8; N], i: usize) -> f32 {
-        pow2_neg(shifts.get(i).copied().unwrap_or(0))
     }
 
     #[inline(always)]
@@ -200,19 +148,16 @@ impl Element for i8 {
     fn as_int8<'a, const IN: usize, const OUT: usize>(
         weight: &'a [[i8; OUT]; IN],
         scales: &'a [u16; OUT],
-        shifts: &'a [u8; IN],
     ) -> Option<Int8Matrix<'a, IN, OUT>> {
-        Some(Int8Matrix { weight, scales, shifts })
+        Some(Int8Matrix { weight, scales })
     }
 
-    fn visit<V: TensorVisitor, const IN: usize, const OUT: usize>(
+    fn visit<V: TensorVisitor, const OUT: usize>(
         elements: &mut [i8],
         scales: &mut [u16; OUT],
-        shifts: &mut [u8; IN],
         v: &mut V,
     ) -> Result<(), V::Error> {
         v.i8s(elements)?;
-        v.bf16s(scales)?;
-        v.shifts(shifts)
+        v.bf16s(scales)
     }
 }

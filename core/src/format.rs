@@ -6,9 +6,9 @@
 //! ```text
 //! offset  size  field
 //!  0      4     magic "IMWF"
-//!  4      2     version (2), u16 LE; version 1 (the same layout without int8 shifts) is read for f32
+//!  4      2     version (1), u16 LE
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
-//!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel and one shift per input row
+//!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48,
 //!               intentions 2, head_hidden1 128, head_hidden2 64, rollout_frames 25
 //! 24      4     payload length in bytes, u32 LE
@@ -19,16 +19,15 @@
 //! 48 × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
 //! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
 //! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
-//! storage its `OUT` bf16 scales (u16 LE) and then its `IN` input-row shifts (u8, at most
-//! [`MAX_SHIFT`]) follow its `i8` elements. Every f32 and scale must be finite and scales
-//! non-negative.
+//! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements. Every f32 and scale must be
+//! finite and scales non-negative.
 
 use core::fmt;
 
 use crate::dims::{
     BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES,
 };
-use crate::element::{Element, MAX_SHIFT};
+use crate::element::Element;
 pub use crate::element::{Storage, TensorVisitor};
 use crate::linear::{Linear, Matrix};
 use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, PredictorWeights};
@@ -36,9 +35,7 @@ use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, Predicto
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 2;
-/// The earlier version, still read for f32 files (their layout did not change).
-pub const VERSION_F32_ONLY: u16 = 1;
+pub const VERSION: u16 = 1;
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 32;
 /// The dims every file must carry, in header order.
@@ -155,13 +152,6 @@ pub enum FormatError {
         /// Byte offset of the value in the file.
         offset: usize,
     },
-    /// An int8 input-row shift above [`MAX_SHIFT`].
-    BadShift {
-        /// Byte offset of the shift in the file.
-        offset: usize,
-        /// The shift.
-        found: u8,
-    },
 }
 
 impl fmt::Display for FormatError {
@@ -192,9 +182,6 @@ impl fmt::Display for FormatError {
             Self::Truncated => write!(f, "payload ends before the last tensor"),
             Self::TrailingBytes { count } => write!(f, "{count} bytes left after the last tensor"),
             Self::NonFinite { offset } => write!(f, "weight at byte {offset} is not finite"),
-            Self::BadShift { offset, found } => {
-                write!(f, "int8 shift {found} at byte {offset} is above the largest, {MAX_SHIFT}")
-            }
         }
     }
 }
@@ -213,8 +200,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         return Err(FormatError::BadMagic);
     }
     let version = u16_at(4);
-    let storage_byte = head.get(7).copied().unwrap_or(u8::MAX);
-    if version != VERSION && !(version == VERSION_F32_ONLY && storage_byte == Storage::F32 as u8) {
+    if version != VERSION {
         return Err(FormatError::UnsupportedVersion { found: version });
     }
     let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
@@ -224,7 +210,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         2 => ModelKind::Classifier,
         found => return Err(FormatError::UnknownKind { found }),
     };
-    let storage = match storage_byte {
+    let storage = match head.get(7).copied().unwrap_or(u8::MAX) {
         0 => Storage::F32,
         1 => Storage::Int8,
         found => return Err(FormatError::UnknownStorage { found }),
@@ -359,23 +345,11 @@ impl TensorVisitor for PayloadReader<'_> {
         }
         Ok(())
     }
-
-    fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
-        let start = self.pos;
-        let chunk = self.take(values.len())?;
-        for (i, (value, &byte)) in values.iter_mut().zip(chunk).enumerate() {
-            if byte > MAX_SHIFT {
-                return Err(FormatError::BadShift { offset: start.saturating_add(i), found: byte });
-            }
-            *value = byte;
-        }
-        Ok(())
-    }
 }
 
 impl<E: Element, const IN: usize, const OUT: usize> Matrix<E, IN, OUT> {
     fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), V::Error> {
-        E::visit::<V, IN, OUT>(self.weight.as_flattened_mut(), &mut self.scales, &mut self.shifts, v)
+        E::visit::<V, OUT>(self.weight.as_flattened_mut(), &mut self.scales, v)
     }
 }
 
@@ -494,11 +468,6 @@ mod write {
             self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
             Ok(())
         }
-
-        fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
-            self.0.extend_from_slice(values);
-            Ok(())
-        }
     }
 
     fn file<E: Element>(kind: ModelKind, horizon: Horizon, payload: &[u8]) -> Vec<u8> {
@@ -568,10 +537,6 @@ mod tests {
         }
         fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
             values.iter_mut().enumerate().for_each(|(i, v)| *v = 0x3C00 + (i % 64) as u16);
-            Ok(())
-        }
-        fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
-            values.iter_mut().enumerate().for_each(|(i, v)| *v = (i % 8) as u8);
             Ok(())
         }
     }
@@ -705,18 +670,9 @@ mod tests {
     #[test]
     fn wrong_version_kind_and_storage_are_named() {
         let mut f = Fixture::new();
-        let mut v3 = f.file.clone();
-        v3[4..6].copy_from_slice(&3u16.to_le_bytes());
-        f.rejects(&v3, FormatError::UnsupportedVersion { found: 3 });
-        // Version 1 is still read for f32 files (same layout), never for int8 ones (no shifts).
-        let mut v1 = f.file.clone();
-        v1[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
-        assert!(read_predictor(&v1, &mut *f.weights).is_ok());
-        assert!(*f.weights == *f.expected);
-        let mut v1_int8 = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
-        v1_int8[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
-        let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
-        assert_eq!(read_predictor(&v1_int8, &mut *q), Err(FormatError::UnsupportedVersion { found: 1 }));
+        let mut v2 = f.file.clone();
+        v2[4..6].copy_from_slice(&2u16.to_le_bytes());
+        f.rejects(&v2, FormatError::UnsupportedVersion { found: 2 });
 
         let classifier_file = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
         f.rejects(&classifier_file, FormatError::WrongKind { wanted: "predictor", found: ModelKind::Classifier });
@@ -782,20 +738,6 @@ mod tests {
     }
 
     #[test]
-    fn int8_shifts_above_the_largest_are_rejected() {
-        let mut weights = Box::new(PredictorWeights::<i8>::zeroed(true));
-        let good = predictor(&mut *weights);
-        // fc_in's 27 shifts follow its 27 × 27 i8 elements and 27 bf16 scales.
-        let offset = HEADER_LEN + FEATURES * FEATURES + 2 * FEATURES + 3;
-        assert_eq!(good[offset], 3);
-        let mut bad = good.clone();
-        bad[offset] = MAX_SHIFT + 1;
-        refresh(&mut bad);
-        assert_eq!(read_predictor(&bad, &mut *weights), Err(FormatError::BadShift { offset, found: MAX_SHIFT + 1 }));
-        assert!(read_predictor(&good, &mut *weights).is_ok());
-    }
-
-    #[test]
     fn a_one_shot_predictor_round_trips_and_a_one_shot_classifier_is_rejected() {
         let mut p = Box::new(PredictorWeights::<f32>::zeroed(true));
         p.horizon = Horizon::OneShot;
@@ -852,7 +794,6 @@ mod tests {
             (FormatError::WrongKind { wanted: "classifier", found: ModelKind::Predictor }, "classifier"),
             (FormatError::WrongStorage { wanted: Storage::Int8, found: Storage::F32 }, "Int8"),
             (FormatError::Truncated, "ends before"),
-            (FormatError::BadShift { offset: 40, found: 9 }, "shift 9 at byte 40"),
             (FormatError::TrailingBytes { count: 3 }, "3 bytes left"),
             (FormatError::NonFinite { offset: 40 }, "byte 40"),
         ];

@@ -53,19 +53,7 @@ pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
     b: &[[E; O]; I],
     out: &mut [[f32; O]; R],
 ) {
-    matmul_shifted(a, b, &E::unit_shifts(), out);
-}
-
-/// [`matmul`] with input `i`'s activations multiplied by `2^-shifts[i]` (exact; see
-/// [`crate::element`]): `out[r][o] = Σ_i (a[r][i] · input_factor(i)) · widen(b[i][o])`.
-#[inline]
-pub fn matmul_shifted<E: Element, const R: usize, const I: usize, const O: usize>(
-    a: &[[f32; I]; R],
-    b: &[[E; O]; I],
-    shifts: &E::Shifts<I>,
-    out: &mut [[f32; O]; R],
-) {
-    matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS, INPUT_STEPS>(a, b, shifts, out);
+    matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS, INPUT_STEPS>(a, b, out);
 }
 
 /// [`matmul`] with an explicit tiling and `STEPS` inputs per loop iteration: `TR × TC` tiles,
@@ -84,17 +72,16 @@ pub fn matmul_tiled<
 >(
     a: &[[f32; I]; R],
     b: &[[E; O]; I],
-    shifts: &E::Shifts<I>,
     out: &mut [[f32; O]; R],
 ) {
     let (a_tiles, a_rest) = a.as_chunks::<TR>();
     let (out_tiles, out_rest) = out.as_chunks_mut::<TR>();
     for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
-        row_tile::<E, TR, I, O, TC, STEPS>(a_tile, b, shifts, out_tile);
+        row_tile::<E, TR, I, O, TC, STEPS>(a_tile, b, out_tile);
     }
-    let rest = rows_in_tiles::<E, 4, I, O, { leftover_cols(4) }, STEPS>(a_rest, b, shifts, out_rest);
-    let rest = rows_in_tiles::<E, 2, I, O, { leftover_cols(2) }, STEPS>(rest.0, b, shifts, rest.1);
-    rows_in_tiles::<E, 1, I, O, { leftover_cols(1) }, STEPS>(rest.0, b, shifts, rest.1);
+    let rest = rows_in_tiles::<E, 4, I, O, { leftover_cols(4) }, STEPS>(a_rest, b, out_rest);
+    let rest = rows_in_tiles::<E, 2, I, O, { leftover_cols(2) }, STEPS>(rest.0, b, rest.1);
+    rows_in_tiles::<E, 1, I, O, { leftover_cols(1) }, STEPS>(rest.0, b, rest.1);
 }
 
 /// Computes as many whole tiles of `T` rows as `a` holds; returns the rows left over.
@@ -111,13 +98,12 @@ fn rows_in_tiles<
 >(
     a: &'a [[f32; I]],
     b: &[[E; O]; I],
-    shifts: &E::Shifts<I>,
     out: &'o mut [[f32; O]],
 ) -> (&'a [[f32; I]], &'o mut [[f32; O]]) {
     let (a_tiles, a_rest) = a.as_chunks::<T>();
     let (out_tiles, out_rest) = out.as_chunks_mut::<T>();
     for (a_tile, out_tile) in a_tiles.iter().zip(out_tiles) {
-        row_tile::<E, T, I, O, TC, STEPS>(a_tile, b, shifts, out_tile);
+        row_tile::<E, T, I, O, TC, STEPS>(a_tile, b, out_tile);
     }
     (a_rest, out_rest)
 }
@@ -127,17 +113,16 @@ fn rows_in_tiles<
 fn row_tile<E: Element, const T: usize, const I: usize, const O: usize, const TC: usize, const STEPS: usize>(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
-    shifts: &E::Shifts<I>,
     out: &mut [[f32; O]; T],
 ) {
     let full = O.checked_div(TC).unwrap_or(0);
     for j in 0..full {
-        tile::<E, T, I, O, TC, STEPS>(a, b, shifts, j.saturating_mul(TC), out);
+        tile::<E, T, I, O, TC, STEPS>(a, b, j.saturating_mul(TC), out);
     }
-    let c0 = cols_in_tile::<E, T, I, O, TC, 8, STEPS>(a, b, shifts, full.saturating_mul(TC), out);
-    let c0 = cols_in_tile::<E, T, I, O, TC, 4, STEPS>(a, b, shifts, c0, out);
-    let c0 = cols_in_tile::<E, T, I, O, TC, 2, STEPS>(a, b, shifts, c0, out);
-    cols_in_tile::<E, T, I, O, TC, 1, STEPS>(a, b, shifts, c0, out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 8, STEPS>(a, b, full.saturating_mul(TC), out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 4, STEPS>(a, b, c0, out);
+    let c0 = cols_in_tile::<E, T, I, O, TC, 2, STEPS>(a, b, c0, out);
+    cols_in_tile::<E, T, I, O, TC, 1, STEPS>(a, b, c0, out);
 }
 
 /// One tile of `C` columns from `c0` if `C < TC` and that many columns remain; returns the next
@@ -154,14 +139,13 @@ fn cols_in_tile<
 >(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
-    shifts: &E::Shifts<I>,
     c0: usize,
     out: &mut [[f32; O]; T],
 ) -> usize {
     if C >= TC || O.saturating_sub(c0) < C {
         return c0;
     }
-    tile::<E, T, I, O, C, STEPS>(a, b, shifts, c0, out);
+    tile::<E, T, I, O, C, STEPS>(a, b, c0, out);
     c0.saturating_add(C)
 }
 
@@ -176,7 +160,6 @@ fn cols_in_tile<
 fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize, const STEPS: usize>(
     a: &[[f32; I]; T],
     b: &[[E; O]; I],
-    shifts: &E::Shifts<I>,
     c0: usize,
     out: &mut [[f32; O]; T],
 ) {
@@ -184,22 +167,22 @@ fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usi
     let (first_two, rest) = b.split_at(I.min(2));
     let mut rows = first_two.iter().enumerate();
     if let Some((i, b_row)) = rows.next() {
-        accumulate::<E, T, I, O, C, true>(&mut acc, a, shifts, i, b_row, c0);
+        accumulate::<E, T, I, O, C, true>(&mut acc, a, i, b_row, c0);
     }
     for (i, b_row) in rows {
         // the second input (`for`, not `if let`: 2.7 k fewer Cortex-M4F instructions, measured)
-        accumulate::<E, T, I, O, C, false>(&mut acc, a, shifts, i, b_row, c0);
+        accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
     }
     let (steps, leftover) = rest.as_chunks::<STEPS>();
     for (step, b_rows) in steps.iter().enumerate() {
         let i0 = step.wrapping_mul(STEPS).wrapping_add(2);
         for (k, b_row) in b_rows.iter().enumerate() {
-            accumulate::<E, T, I, O, C, false>(&mut acc, a, shifts, i0.wrapping_add(k), b_row, c0);
+            accumulate::<E, T, I, O, C, false>(&mut acc, a, i0.wrapping_add(k), b_row, c0);
         }
     }
     let i0 = I.wrapping_sub(leftover.len());
     for (k, b_row) in leftover.iter().enumerate() {
-        accumulate::<E, T, I, O, C, false>(&mut acc, a, shifts, i0.wrapping_add(k), b_row, c0);
+        accumulate::<E, T, I, O, C, false>(&mut acc, a, i0.wrapping_add(k), b_row, c0);
     }
     for (out_row, acc_row) in out.iter_mut().zip(&acc) {
         if let Some(dst) = out_row.get_mut(c0..).and_then(<[f32]>::first_chunk_mut::<C>) {
@@ -208,21 +191,18 @@ fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usi
     }
 }
 
-/// One input of a tile: `acc[t][c] (+)= (a[t][i] · factor_i) · b[i][c0 + c]`, the sum's first term
-/// when `FIRST` (`factor_i` is 1 for f32 weights, which LLVM removes: `x · 1.0` is `x`).
+/// One input of a tile: `acc[t][c] (+)= a[t][i] · b[i][c0 + c]`, the sum's first term when `FIRST`.
 #[inline(always)]
 fn accumulate<E: Element, const T: usize, const I: usize, const O: usize, const C: usize, const FIRST: bool>(
     acc: &mut [[f32; C]; T],
     a: &[[f32; I]; T],
-    shifts: &E::Shifts<I>,
     i: usize,
     b_row: &[E; O],
     c0: usize,
 ) {
     let Some(w) = b_row.get(c0..).and_then(<[E]>::first_chunk::<C>) else { return };
-    let factor = E::input_factor(shifts, i);
     for (acc_row, a_row) in acc.iter_mut().zip(a) {
-        let x = a_row.get(i).copied().unwrap_or(0.0) * factor;
+        let x = a_row.get(i).copied().unwrap_or(0.0);
         for (sum, &w) in acc_row.iter_mut().zip(w) {
             let product = x * w.widen();
             *sum = if FIRST { product } else { *sum + product };
@@ -238,20 +218,18 @@ pub struct Matrix<E: Element, const IN: usize, const OUT: usize> {
     pub weight: [[E; OUT]; IN],
     /// Per-output-channel scales (`()` for f32).
     pub scales: E::Scales<OUT>,
-    /// Per-input-row shifts (`()` for f32).
-    pub shifts: E::Shifts<IN>,
 }
 
 impl<E: Element, const IN: usize, const OUT: usize> Matrix<E, IN, OUT> {
     /// The all-zero matrix.
     pub fn zeroed() -> Self {
-        Self { weight: [[E::ZERO; OUT]; IN], scales: E::unit_scales(), shifts: E::unit_shifts() }
+        Self { weight: [[E::ZERO; OUT]; IN], scales: E::unit_scales() }
     }
 
     /// `out[r] = self · input[r]` for each of the `R` rows: `[R][IN] → [R][OUT]`, f32 activations.
     #[inline]
     pub fn apply<const R: usize>(&self, input: &[[f32; IN]; R], out: &mut [[f32; OUT]; R]) {
-        matmul_shifted(input, &self.weight, &self.shifts, out);
+        matmul(input, &self.weight, out);
         for row in out.iter_mut() {
             E::rescale(row, &self.scales);
         }
@@ -263,7 +241,7 @@ impl<E: Element> Matrix<E, FRAMES_IN, FRAMES_IN> {
     /// ([`qmatmul::temporal`]: int16 activations, exact i32 sums) for int8 weights.
     #[inline]
     pub fn apply_temporal<const R: usize>(&self, input: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
-        match E::as_int8(&self.weight, &self.scales, &self.shifts) {
+        match E::as_int8(&self.weight, &self.scales) {
             Some(int8) => qmatmul::temporal(int8, input, out),
             None => self.apply(input, out),
         }
@@ -331,11 +309,11 @@ mod tests {
             }
             let bits = |m: &[[f32; O]; R]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
             let mut host = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 9, 16, 1>(&a, &b, &(), &mut host);
+            matmul_tiled::<f32, R, I, O, 9, 16, 1>(&a, &b, &mut host);
             let mut mcu = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 5, 5, 4>(&a, &b, &(), &mut mcu);
+            matmul_tiled::<f32, R, I, O, 5, 5, 4>(&a, &b, &mut mcu);
             let mut odd = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 3, 7, 3>(&a, &b, &(), &mut odd);
+            matmul_tiled::<f32, R, I, O, 3, 7, 3>(&a, &b, &mut odd);
             assert_eq!(bits(&host), bits(&reference), "host tiling {R}x{I}x{O}");
             assert_eq!(bits(&mcu), bits(&reference), "MCU tiling {R}x{I}x{O}");
             assert_eq!(bits(&odd), bits(&reference), "3x7 tiling, 3 steps {R}x{I}x{O}");
@@ -362,10 +340,8 @@ mod tests {
 
     #[test]
     fn linear_adds_its_bias_to_every_row() {
-        let layer = Linear::<f32, 2, 2> {
-            matrix: Matrix { weight: [[2.0, 0.0], [0.0, 3.0]], scales: (), shifts: () },
-            bias: [0.5, -1.0],
-        };
+        let layer =
+            Linear::<f32, 2, 2> { matrix: Matrix { weight: [[2.0, 0.0], [0.0, 3.0]], scales: () }, bias: [0.5, -1.0] };
         let mut out = [[0.0; 2]; 2];
         layer.apply(&[[1.0, 1.0], [0.0, 2.0]], &mut out);
         assert_eq!(out, [[2.5, 2.0], [0.5, 5.0]]);
@@ -374,10 +350,10 @@ mod tests {
     #[test]
     fn int8_matrix_scales_each_output_channel() {
         // bf16 scales 0.5 (0x3F00) and 0.25 (0x3E80)
-        let m = Matrix::<i8, 2, 2> { weight: [[10, -20], [5, 127]], scales: [0x3F00, 0x3E80], shifts: [0, 1] };
+        let m = Matrix::<i8, 2, 2> { weight: [[10, -20], [5, 127]], scales: [0x3F00, 0x3E80] };
         let mut out = [[0.0; 2]; 1];
-        m.apply(&[[1.0, 4.0]], &mut out);
-        // input 1 shifted by 1: 4 · 2^-1 = 2; channel 0: (10 + 10) · 0.5; channel 1: (-20 + 254) · 0.25
+        m.apply(&[[1.0, 2.0]], &mut out);
+        // channel 0: (10 + 10) · 0.5; channel 1: (-20 + 254) · 0.25
         assert_eq!(out, [[10.0, 58.5]]);
     }
 }

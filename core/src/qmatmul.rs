@@ -2,13 +2,12 @@
 //! summed exactly in i32, rescaled to f32 for the LayerNorm and the residual add.
 //!
 //! A temporal layer computes `out[f][o] = Σ_i x[f][i] · W[i][o]` for the 27 feature rows `f`
-//! over the 50 DCT coefficients `i`, with `W[i][o] ≈ q[i][o] · s[o] · 2^-e[i]` (see
-//! [`crate::element`]). Every scale and shift, in order:
+//! over the 50 DCT coefficients `i`, with `W[i][o] ≈ q[i][o] · s[o]` (see [`crate::element`]).
+//! Every scale, in order:
 //!
 //! ```text
-//! 1. activations, per row f:  y[i] = x[f][i] · 2^-e[i]                         (exact: a power of two)
-//!                             k[f] = 14 − ⌊log2 max_i |y[i]|⌋, clamped to ±K_LIMIT, so max |y|·2^k ∈ [2^14, 2^15)
-//!                             a[f][i] = round_half_even(y[i] · 2^k[f]) ∈ [−32767, 32767]   (i16)
+//! 1. activations, per row f:  k[f] = 14 − ⌊log2 max_i |x[f][i]|⌋, clamped to ±K_LIMIT, so max |x|·2^k ∈ [2^14, 2^15)
+//!                             a[f][i] = round_half_even(x[f][i] · 2^k[f]), saturated to i16   (exact power-of-two scale)
 //! 2. weights, per layer:      w[o][i] = q[i][o] widened to i16, output-major
 //! 3. products:                acc[f][o] = Σ_i a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 50 · 32767 · 127 < 2^31)
 //! 4. back to f32:             out[f][o] = (f32(acc[f][o]) · s[o]) · 2^-k[f]
@@ -38,7 +37,7 @@ const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 3 } else { 9 };
 /// Outputs computed together: 2 on the Cortex-M4F, 10 on hosts.
 const TILE_COLS: usize = if cfg!(target_arch = "arm") { 2 } else { 10 };
 
-/// The bound of the activation exponent `k`: keeps every `2^(k − e)` and `2^-k` a normal float.
+/// The bound of the activation exponent `k`: keeps `2^k` and `2^-k` normal floats.
 const K_LIMIT: i32 = 100;
 
 /// `1.5 · 2^23`: adding it to `|v| < 2^22` rounds `v` to an integer (half to even) in the low
@@ -67,31 +66,26 @@ fn pack(lo: i16, hi: i16) -> u32 {
 /// `acc + lo(x)·lo(w) + hi(x)·hi(w)`: two 16 × 16-bit multiply-adds (`smlabb` + `smlatt`).
 #[inline(always)]
 fn dual_mac(acc: i32, x: u32, w: u32) -> i32 {
-    let lo = i32::from(x as i16) * i32::from(w as i16);
-    let hi = ((x as i32) >> 16) * ((w as i32) >> 16);
+    // 16 × 16-bit products always fit in i32 (at most 2^30): `wrapping_mul` never wraps.
+    let lo = i32::from(x as i16).wrapping_mul(i32::from(w as i16));
+    let hi = ((x as i32) >> 16).wrapping_mul((w as i32) >> 16);
     acc.wrapping_add(lo).wrapping_add(hi)
 }
 
-/// Step 1 for one row: the packed i16 activations of `x · 2^-shift`, and their exponent `k`.
+/// Step 1 for one row: writes the packed i16 activations of `x` and returns their exponent `k`.
 #[inline(always)]
-fn quantize_row(x: &[f32; FRAMES_IN], shifts: &[u8; FRAMES_IN]) -> ([u32; PAIRS], i32) {
-    // The largest |y| as bits (bit patterns of non-negative floats order like their values;
-    // subtracting e from the exponent field is the exact division for every normal result).
-    let mut max_bits = 0u32;
-    for (&v, &e) in x.iter().zip(shifts) {
-        max_bits = max_bits.max((v.to_bits() & 0x7FFF_FFFF).saturating_sub(u32::from(e) << 23));
-    }
-    let exponent = (max_bits >> 23) as i32 - 127;
+fn quantize_row(x: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
+    // The largest |x| as bits: shifted left by one, a float's bit pattern loses its sign and
+    // orders like its magnitude.
+    let max_bits = x.iter().fold(0u32, |max, v| max.max(v.to_bits() << 1));
+    let exponent = ((max_bits >> 24) as i32).wrapping_sub(127);
     let k = 14i32.wrapping_sub(exponent).clamp(-K_LIMIT, K_LIMIT);
+    let scale = pow2(k);
     let (pairs, _) = x.as_chunks::<2>();
-    let (shift_pairs, _) = shifts.as_chunks::<2>();
-    let mut out = [0u32; PAIRS];
-    for ((word, &[x0, x1]), &[e0, e1]) in out.iter_mut().zip(pairs).zip(shift_pairs) {
-        let a0 = to_i16(x0 * pow2(k.wrapping_sub(i32::from(e0))));
-        let a1 = to_i16(x1 * pow2(k.wrapping_sub(i32::from(e1))));
-        *word = pack(a0, a1);
+    for (word, &[x0, x1]) in out.iter_mut().zip(pairs) {
+        *word = pack(to_i16(x0 * scale), to_i16(x1 * scale));
     }
-    (out, k)
+    k
 }
 
 /// Step 2: the layer's weights widened to i16 pairs, output-major: word `[o][p]` holds
@@ -133,9 +127,7 @@ fn products<const R: usize, const TR: usize, const TC: usize>(
     let mut rows = [[0u32; PAIRS]; R];
     let mut back = [0.0f32; R];
     for ((packed, back), x) in rows.iter_mut().zip(back.iter_mut()).zip(a) {
-        let k;
-        (*packed, k) = quantize_row(x, m.shifts);
-        *back = pow2(k.wrapping_neg());
+        *back = pow2(quantize_row(x, packed).wrapping_neg());
     }
     let (row_tiles, _) = rows.as_chunks::<TR>();
     let (back_tiles, _) = back.as_chunks::<TR>();
@@ -212,7 +204,8 @@ pub fn reference<const R: usize>(
     out: &mut [[f32; FRAMES_IN]; R],
 ) {
     for (x, out_row) in a.iter().zip(out.iter_mut()) {
-        let (packed, k) = quantize_row(x, m.shifts);
+        let mut packed = [0u32; PAIRS];
+        let k = quantize_row(x, &mut packed);
         let values: [i32; FRAMES_IN] = core::array::from_fn(|i| {
             let word = packed.get(i / 2).copied().unwrap_or(0);
             i32::from(if i % 2 == 0 { word as i16 } else { (word >> 16) as i16 })
@@ -238,12 +231,11 @@ mod tests {
         *state >> 8
     }
 
-    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50], [u8; 50]) {
+    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50]) {
         let mut s = seed;
         let weight = core::array::from_fn(|_| core::array::from_fn(|_| (lcg(&mut s) % 255) as i8));
         let scales = core::array::from_fn(|_| 0x3A00 + (lcg(&mut s) % 512) as u16);
-        let shifts = core::array::from_fn(|i| if i == 0 { 5 } else { (lcg(&mut s) % 3) as u8 });
-        (weight, scales, shifts)
+        (weight, scales)
     }
 
     fn activations(seed: u32) -> [[f32; 50]; 27] {
@@ -268,8 +260,8 @@ mod tests {
     #[test]
     fn every_tiling_equals_the_reference() {
         for seed in 1..6 {
-            let (weight, scales, shifts) = layer(seed);
-            let m = Int8Matrix { weight: &weight, scales: &scales, shifts: &shifts };
+            let (weight, scales) = layer(seed);
+            let m = Int8Matrix { weight: &weight, scales: &scales };
             let a = activations(seed * 7);
             let mut want = [[0.0f32; 50]; 27];
             reference(m, &a, &mut want);
@@ -288,20 +280,19 @@ mod tests {
     /// weights: activations keep 15 bits of each row's largest value.
     #[test]
     fn matches_the_dequantized_f32_product() {
-        let (weight, scales, shifts) = layer(3);
-        let m = Int8Matrix { weight: &weight, scales: &scales, shifts: &shifts };
+        let (weight, scales) = layer(3);
+        let m = Int8Matrix { weight: &weight, scales: &scales };
         let a = activations(11);
         let mut got = [[0.0f32; 50]; 27];
         temporal(m, &a, &mut got);
         for f in 0..27 {
-            let row_max =
-                a[f].iter().enumerate().map(|(i, v)| v.abs() * pow2(-i32::from(shifts[i]))).fold(0.0, f32::max);
+            let row_max = a[f].iter().map(|v| v.abs()).fold(0.0, f32::max);
             for o in 0..50 {
                 let mut exact = 0.0f64;
                 let mut bound = 0.0f64;
                 for i in 0..50 {
                     let w = f64::from(weight[i][o]) * f64::from(bf16_to_f32(scales[o]));
-                    exact += f64::from(a[f][i]) * f64::from(pow2(-i32::from(shifts[i]))) * w;
+                    exact += f64::from(a[f][i]) * w;
                     bound += w.abs();
                 }
                 // half a step of 2^-k per activation, k from the row's largest |y|

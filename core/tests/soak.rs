@@ -82,10 +82,6 @@ impl TensorVisitor for Fill<'_> {
         values.iter_mut().for_each(|v| *v = 0x3C00); // 2^-7
         Ok(())
     }
-    fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
-        values.fill(0);
-        Ok(())
-    }
 }
 
 /// A line being written, on the stack.

@@ -8,7 +8,6 @@
 use std::io::{Cursor, Write};
 use std::path::PathBuf;
 
-use intentmotion_core::element::MAX_SHIFT;
 use intentmotion_core::format::{FormatError, TensorVisitor};
 use intentmotion_core::{
     BLOCKS, ClassifierWeights, FEATURES, FRAMES_IN, Frame, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, Linear,
@@ -85,8 +84,7 @@ impl Rng {
     }
 }
 
-/// Fills every tensor with small random values: f32 in ±`scale`, any i8, bf16 scales in [0, 0.03),
-/// shifts in `0..=MAX_SHIFT`.
+/// Fills every tensor with small random values: f32 in ±`scale`, any i8, bf16 scales in [0, 0.03).
 pub struct RandomFill<'a>(pub &'a mut Rng, pub f32);
 
 impl TensorVisitor for RandomFill<'_> {
@@ -104,11 +102,6 @@ impl TensorVisitor for RandomFill<'_> {
 
     fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
         values.iter_mut().for_each(|v| *v = ((self.0.unit() * 0.03).to_bits() >> 16) as u16);
-        Ok(())
-    }
-
-    fn shifts(&mut self, values: &mut [u8]) -> Result<(), FormatError> {
-        values.iter_mut().for_each(|v| *v = self.0.below(u64::from(MAX_SHIFT) + 1) as u8);
         Ok(())
     }
 }

@@ -10,6 +10,9 @@
 //! | + L_vr | yes | + L_vr | 〃 |
 //! | + L_rer | yes | + L_rer (= IntentMotion's full recipe) | 〃 |
 //!
+//! Every trained row predicts `cfg.horizon` frames per forward pass (10, the paper's, or 25,
+//! one-shot); a `pretrained` model it starts from must have that horizon.
+//!
 //! In the paper, "siMLPe" is the model pretrained on Human3.6M and "+ fine-tune" the same model
 //! trained further on the handover data; without such a checkpoint the first row is siMLPe's
 //! recipe trained on the handover data alone.

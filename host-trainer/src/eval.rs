@@ -1,4 +1,5 @@
-//! Evaluation: 25-frame rollouts of `core`'s forward pass (f32 or int8 weights, see [`Models`])
+//! Evaluation: 25-frame rollouts of `core`'s forward pass (f32 or int8 weights, see [`Models`];
+//! `PredictorWeights::rollout`, which for a one-shot predictor is one 25-frame forward pass)
 //! over every 50 + 25 window of a set of trials, per fold, with the true intention and with the
 //! classifier's, and the zero- and constant-velocity baselines through the same metric code
 //! ([`crate::metrics`]).

@@ -1,12 +1,14 @@
 //! The training losses, each switchable for the ablation.
 //!
-//! All motion terms compare the 10 predicted frames `[B, 10, 27]` with the 10 target frames,
-//! viewed as `[B, 10, 9 joints, 3]`; "L2" is the Euclidean distance of one joint in one frame.
+//! All motion terms compare the `H` predicted frames `[B, H, 27]` with the `H` target frames,
+//! viewed as `[B, H, 9 joints, 3]`; "L2" is the Euclidean distance of one joint in one frame. `H`
+//! is the model's horizon: 10 (the paper's predictor, and the classifier's motion output) or 25
+//! (a one-shot predictor); it is read off the predictions' shape.
 //!
 //! | term | definition |
 //! |---|---|
 //! | `re`  | mean L2 over batch, frames, joints (siMLPe's position loss) |
-//! | `v`   | mean L2 of the frame-to-frame velocity error over batch, 9 velocities, joints (siMLPe) |
+//! | `v`   | mean L2 of the frame-to-frame velocity error over batch, `H − 1` velocities, joints (siMLPe) |
 //! | `rer` | `re` of the hand joint only |
 //! | `vr`  | `v` of the hand joint only |
 //! | `c`   | `0.05·L_r + 0.95·L_b` over collaborative samples only: `L_r` = L2 from the last predicted hand to the end effector; `L_b` = mean over frames of `|mean_j ‖hand − j‖ (predicted) − mean_j ‖hand − j‖ (true)|`, j over the 8 other joints |
@@ -19,7 +21,7 @@
 //! shards' terms and gradients add up exactly to the whole batch's.
 
 use candle_core::{D, Result, Tensor};
-use intentmotion_core::{FRAMES_OUT, JOINTS, RIGHT_WRIST};
+use intentmotion_core::{JOINTS, RIGHT_WRIST};
 
 /// Weight of `L_r` in `L_c`.
 pub const C_REACH_WEIGHT: f64 = 0.05;
@@ -66,7 +68,7 @@ pub struct Normalisers {
 /// One shard's targets, as tensors.
 #[derive(Clone, Debug)]
 pub struct Targets {
-    /// `[B, 10, 27]` true future frames.
+    /// `[B, H, 27]` true future frames.
     pub frames: Tensor,
     /// `[B, 3]` end effector (the hand's target for `L_c`).
     pub end_effector: Tensor,
@@ -89,22 +91,31 @@ fn batch_mean(x: &Tensor, norm: &Normalisers) -> Result<Tensor> {
 /// The enabled terms of one batch: `(name, scalar tensor)`.
 pub type Terms = Vec<(&'static str, Tensor)>;
 
-/// The motion terms of `cfg` for predicted frames `pred` `[B, 10, 27]`.
+/// The motion terms of `cfg` for predicted frames `pred` `[B, H, 27]` and true frames
+/// `t.frames` of the same shape.
 ///
 /// # Errors
-/// Shape errors.
+/// Shape errors (`pred` and `t.frames` of different shapes).
 pub fn motion_terms(cfg: &LossConfig, pred: &Tensor, t: &Targets) -> Result<Terms> {
-    let b = pred.dim(0)?;
-    let pred = pred.reshape((b, FRAMES_OUT, JOINTS, 3))?;
-    let truth = t.frames.reshape((b, FRAMES_OUT, JOINTS, 3))?;
-    let velocity = |x: &Tensor| -> Result<Tensor> { x.narrow(1, 1, FRAMES_OUT - 1)? - x.narrow(1, 0, FRAMES_OUT - 1)? };
+    if pred.dims() != t.frames.dims() {
+        return Err(candle_core::Error::Msg(format!(
+            "predicted frames {:?} and target frames {:?} differ in shape",
+            pred.dims(),
+            t.frames.dims()
+        )));
+    }
+    let (b, h) = (pred.dim(0)?, pred.dim(1)?);
+    let pred = pred.reshape((b, h, JOINTS, 3))?;
+    let truth = t.frames.reshape((b, h, JOINTS, 3))?;
+    let velocity =
+        |x: &Tensor| -> Result<Tensor> { x.narrow(1, 1, h.saturating_sub(1))? - x.narrow(1, 0, h.saturating_sub(1))? };
     let hand = |x: &Tensor| x.narrow(2, cfg.hand, 1);
     let mut terms = Terms::new();
     if cfg.re {
         terms.push(("re", batch_mean(&distance(&pred, &truth)?, &t.norm)?));
     }
     if cfg.v || cfg.vr {
-        let (vp, vt) = (velocity(&pred)?, velocity(&truth)?); // [B, 9, 9, 3]
+        let (vp, vt) = (velocity(&pred)?, velocity(&truth)?); // [B, H − 1, 9, 3]
         if cfg.v {
             terms.push(("v", batch_mean(&distance(&vp, &vt)?, &t.norm)?));
         }
@@ -121,15 +132,15 @@ pub fn motion_terms(cfg: &LossConfig, pred: &Tensor, t: &Targets) -> Result<Term
     Ok(terms)
 }
 
-/// `L_c` for `pred`, `truth` `[B, 10, 9, 3]`.
+/// `L_c` for `pred`, `truth` `[B, H, 9, 3]`.
 fn collaboration(hand: usize, pred: &Tensor, truth: &Tensor, t: &Targets) -> Result<Tensor> {
-    let b = pred.dim(0)?;
-    // L_r: last predicted hand [B, 3] to the end effector [B, 3] → [B]
-    let last_hand = pred.narrow(1, FRAMES_OUT - 1, 1)?.narrow(2, hand, 1)?.reshape((b, 3))?;
+    let (b, frames) = (pred.dim(0)?, pred.dim(1)?);
+    // L_r: last predicted hand (frame H − 1) [B, 3] to the end effector [B, 3] → [B]
+    let last_hand = pred.narrow(1, frames.saturating_sub(1), 1)?.narrow(2, hand, 1)?.reshape((b, 3))?;
     let reach = distance(&last_hand, &t.end_effector)?;
-    // L_b: mean distance hand → other joints per frame [B, 10], predicted vs true
+    // L_b: mean distance hand → other joints per frame [B, H], predicted vs true
     let spread = |x: &Tensor| -> Result<Tensor> {
-        let h = x.narrow(2, hand, 1)?; // [B, 10, 1, 3]
+        let h = x.narrow(2, hand, 1)?; // [B, H, 1, 3]
         // The hand's distance to itself is sqrt(eps) on both sides and cancels in the difference.
         distance(&x.broadcast_sub(&h)?, &Tensor::zeros_like(x)?)?.sum(D::Minus1)?.affine(1.0 / (JOINTS - 1) as f64, 0.0)
     };

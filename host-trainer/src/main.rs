@@ -34,9 +34,11 @@ enum Command {
     Init(init::Args),
     /// Predict the next frames of a window: CSV, one row of 27 values per frame.
     Predict(predict::Args),
-    /// Train a predictor (default) or the intention classifier and write its weight file.
+    /// Train a predictor (default; 10 or 25 frames per forward pass, --horizon) or the intention
+    /// classifier and write its weight file.
     Train(train::Args),
-    /// Evaluate a predictor (and classifier) with 25-frame rollouts, and the baselines.
+    /// Evaluate a predictor (and classifier) with 25-frame rollouts (one forward pass for a one-shot
+    /// predictor), and the baselines.
     Eval(eval::Args),
     /// Check a weight file and write it out again (f32 storage).
     Export(export::Args),

@@ -10,9 +10,13 @@
 //! 48 × z += LN_f(z · T_l)   one fused op each: (B·27, 50) @ T_l (50, 50), LayerNorm over f
 //! transpose     [B, 50, 27]
 //! · fc_out      [B, 50, 27]   coefficients (DCT domain)
-//! predictor:  IDCT rows 0..10 · coefficients + last input frame  → [B, 10, 27]
+//! predictor:  IDCT rows 0..H · coefficients + last input frame   → [B, H, 27]
 //! classifier: mean of coefficient rows 0..10 → 27 → 128 → ReLU → 64 → ReLU → 2  → [B, 2]
 //! ```
+//! `H` is the predictor's [`Horizon`]: 10 frames (the paper's model, 25 by core's 3-step rollout)
+//! or 25 (a one-shot model, whose 25-frame prediction is this one forward pass). The classifier's
+//! own motion output is always 10 frames.
+//!
 //! The temporal layers are one `(B·27) × 50 @ 50 × 50` product each, on a contiguous tensor, so
 //! neither direction of the 48 blocks needs a copy or a transpose. The temporal biases of the
 //! reference model are omitted: LayerNorm over the features cancels them (see
@@ -24,9 +28,9 @@ mod block;
 pub use block::block;
 
 use candle_core::{DType, Device, Result, Tensor, Var};
-use intentmotion_core::dct::{DCT, IDCT_COLS};
+use intentmotion_core::dct::{DCT, IDCT_COLS, IDCT_COLS_ONE_SHOT};
 use intentmotion_core::{
-    Backbone as CoreBackbone, ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Linear as CoreLinear,
+    Backbone as CoreBackbone, ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Horizon, Linear as CoreLinear,
     PredictorWeights,
 };
 
@@ -82,12 +86,22 @@ pub struct Backbone {
     pub fc_out: Linear,
     /// `DCTᵀ` `[50, 50]`: `(B·27, 50) @ dct_t` transforms each feature's 50 frames.
     dct_t: Tensor,
-    /// The used IDCT rows, transposed: `[50, 10]`.
+    /// The frames [`Backbone::motion`] predicts.
+    horizon: Horizon,
+    /// The used IDCT rows `0..H`, transposed: `[50, H]` (core's `IDCT_COLS` or `IDCT_COLS_ONE_SHOT`).
     idct_t: Tensor,
 }
 
+/// Core's IDCT rows `0..H` of `horizon`, transposed, flat: `[50][H]`.
+fn idct_cols(horizon: Horizon) -> &'static [f32] {
+    match horizon {
+        Horizon::Rollout => IDCT_COLS.as_flattened(),
+        Horizon::OneShot => IDCT_COLS_ONE_SHOT.as_flattened(),
+    }
+}
+
 impl Backbone {
-    fn from_core(b: &CoreBackbone<f32>, dev: &Device) -> Result<Self> {
+    fn from_core(b: &CoreBackbone<f32>, horizon: Horizon, dev: &Device) -> Result<Self> {
         let blocks = b
             .blocks
             .iter()
@@ -99,14 +113,20 @@ impl Backbone {
             })
             .collect::<Result<Vec<_>>>()?;
         let dct_t = Tensor::from_slice(DCT.as_flattened(), (FRAMES_IN, FRAMES_IN), dev)?.t()?.contiguous()?;
-        let idct_t = Tensor::from_slice(IDCT_COLS.as_flattened(), (FRAMES_IN, FRAMES_OUT), dev)?;
+        let idct_t = Tensor::from_slice(idct_cols(horizon), (FRAMES_IN, horizon.frames()), dev)?;
         Ok(Self {
             fc_in: Linear::from_core(&b.fc_in, dev)?,
             blocks,
             fc_out: Linear::from_core(&b.fc_out, dev)?,
             dct_t,
+            horizon,
             idct_t,
         })
+    }
+
+    /// The frames [`Backbone::motion`] predicts: `H = horizon().frames()`.
+    pub fn horizon(&self) -> Horizon {
+        self.horizon
     }
 
     fn to_core(&self, b: &mut CoreBackbone<f32>) -> Result<()> {
@@ -152,13 +172,13 @@ impl Backbone {
         self.fc_out.forward(&z)?.reshape((b, FRAMES_IN, FEATURES))
     }
 
-    /// Coefficients `[B, 50, 27]` → 10 absolute frames `[B, 10, 27]`: IDCT rows 0..10 plus the
-    /// last frame of `inputs` `[B, 50, 27]`.
+    /// Coefficients `[B, 50, 27]` → `H` absolute frames `[B, H, 27]`: IDCT rows 0..H plus the
+    /// last frame of `inputs` `[B, 50, 27]` (`H` = [`Backbone::horizon`]'s frames).
     pub fn motion(&self, coefficients: &Tensor, inputs: &Tensor) -> Result<Tensor> {
         let b = coefficients.dim(0)?;
-        // [B, 27, 50] as (B·27, 50) @ [50, 10] → [B, 27, 10] → [B, 10, 27]
+        // [B, 27, 50] as (B·27, 50) @ [50, H] → [B, 27, H] → [B, H, 27]
         let c = coefficients.transpose(1, 2)?.contiguous()?.reshape((b * FEATURES, FRAMES_IN))?;
-        let frames = c.matmul(&self.idct_t)?.reshape((b, FEATURES, FRAMES_OUT))?.transpose(1, 2)?;
+        let frames = c.matmul(&self.idct_t)?.reshape((b, FEATURES, self.horizon.frames()))?.transpose(1, 2)?;
         let last = inputs.narrow(1, FRAMES_IN - 1, 1)?; // [B, 1, 27]
         frames.broadcast_add(&last)
     }
@@ -174,7 +194,7 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// Copies `weights` (an unconditioned predictor's embedding is dropped).
+    /// Copies `weights`, with their horizon (an unconditioned predictor's embedding is dropped).
     ///
     /// # Errors
     /// candle's (none on the CPU in practice).
@@ -183,7 +203,12 @@ impl Predictor {
             true => Some(Var::from_slice(weights.embedding.as_flattened(), (2, FEATURES), dev)?),
             false => None,
         };
-        Ok(Self { backbone: Backbone::from_core(&weights.backbone, dev)?, embedding })
+        Ok(Self { backbone: Backbone::from_core(&weights.backbone, weights.horizon, dev)?, embedding })
+    }
+
+    /// The frames one forward pass predicts.
+    pub fn horizon(&self) -> Horizon {
+        self.backbone.horizon
     }
 
     /// The weights as core's struct.
@@ -192,6 +217,7 @@ impl Predictor {
     /// candle's.
     pub fn to_weights(&self) -> Result<Box<PredictorWeights<f32>>> {
         let mut w = Box::new(PredictorWeights::zeroed(self.embedding.is_some()));
+        w.horizon = self.backbone.horizon;
         self.backbone.to_core(&mut w.backbone)?;
         if let Some(embedding) = &self.embedding {
             copy_into(embedding, w.embedding.as_flattened_mut())?;
@@ -206,7 +232,8 @@ impl Predictor {
         vars
     }
 
-    /// `inputs` `[B, 50, 27]`, `intention` `[B]` u32 labels → 10 frames `[B, 10, 27]`.
+    /// `inputs` `[B, 50, 27]`, `intention` `[B]` u32 labels → `H` frames `[B, H, 27]`
+    /// (`H` = [`Predictor::horizon`]'s frames: 10, or 25 for a one-shot model).
     ///
     /// # Errors
     /// Shape errors (a label ≥ 2 is an index error).
@@ -237,7 +264,7 @@ impl Classifier {
     pub fn from_weights(weights: &ClassifierWeights<f32>, dev: &Device) -> Result<Self> {
         let h = &weights.head;
         Ok(Self {
-            backbone: Backbone::from_core(&weights.backbone, dev)?,
+            backbone: Backbone::from_core(&weights.backbone, Horizon::Rollout, dev)?,
             head: [
                 Linear::from_core(&h.hidden1, dev)?,
                 Linear::from_core(&h.hidden2, dev)?,

@@ -5,8 +5,10 @@
 //! `intention`, `rollout_intention`, `baselines`), `mean` (the mean over folds of the true-intention
 //! metrics, plus `f1_macro` and `accuracy` of the observed window's label, `rollout_f1_macro` and
 //! `rollout_accuracy` of the mode of 3 rollout steps, and `classifier_intention`), and `baselines`
-//! (mean over folds).
+//! (mean over folds). Each model entry of `models` carries `frames_per_forward` (10, or 25 for a
+//! one-shot predictor, whose 25 frames are one forward pass instead of a 3-step rollout).
 
+use intentmotion_core::Horizon;
 use serde_json::{Value, json};
 
 use crate::eval::FoldReport;
@@ -22,7 +24,8 @@ pub fn history_json(h: &History) -> Value {
 /// Describes the evaluated models and data in the report.
 #[derive(Clone, Debug, Default)]
 pub struct ReportContext {
-    /// `{"predictor": {...}, "classifier": {...}}`: file, kind, parameters.
+    /// `{"predictor": {...}, "classifier": {...}}`: file, kind, parameters, storage,
+    /// frames_per_forward.
     pub models: Value,
     /// The data source line.
     pub data: String,
@@ -144,8 +147,19 @@ pub fn motion_rows(rows: &[(String, &MotionMetrics)]) -> String {
     out
 }
 
-/// The markdown summary of an evaluation: motion table (models and baselines) and intention.
-pub fn markdown(folds: &[FoldReport]) -> String {
+/// How the 25 evaluated frames of a predictor of `horizon` were computed (`None`: no predictor,
+/// the classifier's own 3-step rollout and the baselines), for the summary line.
+pub fn prediction_kind(horizon: Option<Horizon>) -> &'static str {
+    match horizon {
+        Some(Horizon::OneShot) => "25-frame one-shot prediction (1 forward pass, 25 frames per forward)",
+        Some(Horizon::Rollout) => "25-frame rollout (3 forward passes, 10 frames per forward)",
+        None => "25-frame rollout",
+    }
+}
+
+/// The markdown summary of an evaluation of a predictor of `horizon` (if any): motion table
+/// (models and baselines) and intention.
+pub fn markdown(folds: &[FoldReport], horizon: Option<Horizon>) -> String {
     let m = means(folds);
     let mut rows = Vec::new();
     if let Some(t) = &m.true_intention {
@@ -159,7 +173,8 @@ pub fn markdown(folds: &[FoldReport]) -> String {
     let windows: usize = folds.iter().map(|f| f.windows).sum();
     let fold_list: Vec<String> = folds.iter().map(|f| f.fold.to_string()).collect();
     let mut out = format!(
-        "25-frame rollout, {windows} windows (50 + 25, folds {}), mean over folds\n\n{}",
+        "{}, {windows} windows (50 + 25, folds {}), mean over folds\n\n{}",
+        prediction_kind(horizon),
         fold_list.join(", "),
         motion_rows(&rows)
     );

@@ -1,6 +1,8 @@
-//! The training loop: shuffled batches of 50 + 10 windows, random time reversal, Adam with L2
-//! weight decay (PyTorch `Adam(weight_decay)` semantics) and a cosine learning rate with an
-//! optional linear warm-up.
+//! The training loop: shuffled batches of 50 + `H` windows (`H` the frames one forward pass
+//! predicts: 10 for the paper's predictor and the classifier, 25 for a one-shot predictor, see
+//! [`TrainConfig::horizon`]), random time reversal of the whole window, Adam with L2 weight decay
+//! (PyTorch `Adam(weight_decay)` semantics) and a cosine learning rate with an optional linear
+//! warm-up.
 //!
 //! Deterministic: the batch order, the reversal coins and (through [`crate::init`]) the initial
 //! weights all come from the seed, unless a [`BatchPlan`] gives the batches and reversals
@@ -12,7 +14,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use indicatif::{ProgressBar, ProgressStyle};
-use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, INTENTIONS, PredictorWeights};
+use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Horizon, INTENTIONS, PredictorWeights};
 use rand::Rng;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -66,8 +68,8 @@ pub struct TrainConfig {
     /// Seed of the initial weights, the batch order and the reversals (of the initial weights only
     /// with a [`BatchPlan`]).
     pub seed: u64,
-    /// Probability of reversing a 60-frame window in time (unused with a [`BatchPlan`], which gives
-    /// each reversal).
+    /// Probability of reversing a 50 + `H`-frame window in time (unused with a [`BatchPlan`],
+    /// which gives each reversal).
     pub reverse_p: f64,
     /// The motion loss terms.
     pub losses: LossConfig,
@@ -78,6 +80,10 @@ pub struct TrainConfig {
     /// Threads: each computes the loss and gradients of one shard of the batch (the weights
     /// depend on this number only through f32 rounding of the gradient sum).
     pub threads: usize,
+    /// Predictor only: the frames `H` one forward pass is trained to predict, on 50 + `H`
+    /// windows. [`Horizon::Rollout`] (10, the paper) for a classifier. [`train_predictor`] builds
+    /// the model and windows with it; [`train`] takes the horizon of the network it is given.
+    pub horizon: Horizon,
 }
 
 impl Default for TrainConfig {
@@ -95,6 +101,7 @@ impl Default for TrainConfig {
             end_effector: EndEffectorFrame::LastTarget,
             class_weighting: ClassWeighting::None,
             threads: 2,
+            horizon: Horizon::Rollout,
         }
     }
 }
@@ -119,8 +126,27 @@ pub fn learning_rate(cfg: &TrainConfig, iteration: usize) -> f64 {
 pub enum TrainError {
     /// A tensor operation failed.
     Candle(candle_core::Error),
-    /// No training window (every trial shorter than 60 frames).
-    NoWindows,
+    /// No training window (every trial shorter than a window).
+    NoWindows {
+        /// Frames of a training window (50 + `H`).
+        frames: usize,
+    },
+    /// Training windows whose target length is not the frames the network predicts.
+    WindowsDoNotFit {
+        /// Target frames of the windows.
+        target: usize,
+        /// The network's horizon.
+        horizon: Horizon,
+    },
+    /// A classifier with a one-shot (25-frame) horizon: its head and motion output are 10 frames.
+    OneShotClassifier,
+    /// Fine-tuning a model of another horizon than the run's.
+    InitHorizon {
+        /// The horizon of the initial weights.
+        init: Horizon,
+        /// The run's horizon ([`TrainConfig::horizon`]).
+        requested: Horizon,
+    },
     /// Every loss term is switched off.
     NoLoss,
     /// The classifier's training windows hold no sample of one intention: it could not learn to tell them apart.
@@ -161,7 +187,27 @@ impl fmt::Display for TrainError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Candle(e) => write!(f, "tensor error: {e}"),
-            Self::NoWindows => write!(f, "no training windows: every training trial is shorter than 60 frames"),
+            Self::NoWindows { frames } => {
+                write!(f, "no training windows: every training trial is shorter than {frames} frames")
+            }
+            Self::WindowsDoNotFit { target, horizon } => write!(
+                f,
+                "training windows of {FRAMES_IN} + {target} frames for a model that predicts {} frames per forward pass",
+                horizon.frames()
+            ),
+            Self::OneShotClassifier => write!(
+                f,
+                "a classifier predicts {} frames per forward pass (its head pools DCT rows 0..10): a {}-frame \
+                 horizon is for predictors only",
+                Horizon::Rollout.frames(),
+                Horizon::OneShot.frames()
+            ),
+            Self::InitHorizon { init, requested } => write!(
+                f,
+                "the initial weights predict {} frames per forward pass, the run {}: fine-tuning keeps the horizon",
+                init.frames(),
+                requested.frames()
+            ),
             Self::NoLoss => write!(f, "every loss term is switched off"),
             Self::MissingClass { class, windows } => {
                 write!(f, "none of the {windows} training windows has intention {class}: cannot train a classifier")
@@ -263,7 +309,15 @@ impl Net {
         }
     }
 
-    /// The loss terms of one batch (`inputs` `[B, 50, 27]`).
+    /// The frames one forward pass predicts: the predictor's horizon, 10 for the classifier.
+    pub fn horizon(&self) -> Horizon {
+        match self {
+            Self::Predictor(p) => p.horizon(),
+            Self::Classifier(_) => Horizon::Rollout,
+        }
+    }
+
+    /// The loss terms of one batch (`inputs` `[B, 50, 27]`, `targets.frames` `[B, H, 27]`).
     ///
     /// # Errors
     /// candle's.
@@ -360,8 +414,10 @@ pub enum BatchOrder<'a> {
 /// A fixed batch order: for each iteration, `batch` window indices and a reversal flag for each.
 ///
 /// File layout (`intentmotion train --batch-order FILE`), per iteration: `batch` window indices
-/// (u32 LE, into the training windows in trial order, then start order), then `batch` bytes
-/// (1 = reverse the 60-frame window, 0 = keep it).
+/// (u32 LE, into the run's 50 + `H`-frame training windows in trial order, then start order),
+/// then `batch` bytes (1 = reverse the whole 50 + `H`-frame window, 0 = keep it). The indices
+/// depend on `H`: a plan for 60-frame windows (`H` = 10) does not fit a one-shot run's 75-frame
+/// ones.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct BatchPlan {
     batch: usize,
@@ -458,19 +514,22 @@ impl BatchPlan {
     }
 }
 
-/// A training batch on the host: flat `[B][50][27]` inputs and `[B][10][27]` targets.
+/// A training batch on the host: flat `[B][50][27]` inputs and `[B][H][27]` targets.
 struct HostBatch {
     inputs: Vec<f32>,
     targets: Vec<f32>,
+    /// `H`, target frames per window.
+    target_frames: usize,
     end_effector: Vec<f32>,
     labels: Vec<u32>,
 }
 
 fn host_batch(windows: &Windows, indices: &[usize], reversed: &[bool], ee: EndEffectorFrame) -> HostBatch {
-    let n = indices.len();
+    let (n, target_frames) = (indices.len(), windows.spec().target);
     let mut b = HostBatch {
         inputs: Vec::with_capacity(n * FRAMES_IN * FEATURES),
-        targets: Vec::with_capacity(n * FRAMES_OUT * FEATURES),
+        targets: Vec::with_capacity(n * target_frames * FEATURES),
+        target_frames,
         end_effector: Vec::with_capacity(n * 3),
         labels: Vec::with_capacity(n),
     };
@@ -479,7 +538,7 @@ fn host_batch(windows: &Windows, indices: &[usize], reversed: &[bool], ee: EndEf
         EndEffectorFrame::LastInput => windows.input_end_effectors(),
     };
     for (&i, &reverse) in indices.iter().zip(reversed) {
-        let frames = windows.frames(i); // 60 frames
+        let frames = windows.frames(i); // 50 + H frames, reversed as a whole
         let mut push = |k: usize, frame: &[f32; FEATURES]| {
             let dst = if k < FRAMES_IN { &mut b.inputs } else { &mut b.targets };
             dst.extend_from_slice(frame);
@@ -517,7 +576,7 @@ fn targets(
     let collaborative: Vec<f32> = b.labels.iter().map(|&l| if l == 0 { 1.0 } else { 0.0 }).collect();
     let ce: Vec<f32> = b.labels.iter().map(|&l| weights.get(l as usize).copied().unwrap_or(0.0)).collect();
     Ok(Targets {
-        frames: Tensor::from_slice(&b.targets, (n, FRAMES_OUT, FEATURES), dev)?,
+        frames: Tensor::from_slice(&b.targets, (n, b.target_frames, FEATURES), dev)?,
         end_effector: Tensor::from_slice(&b.end_effector, (n, 3), dev)?,
         collaborative: Tensor::from_vec(collaborative, n, dev)?,
         labels: Tensor::from_slice(&b.labels, n, dev)?,
@@ -608,11 +667,12 @@ fn progress(iters: usize, quiet: bool) -> ProgressBar {
     bar
 }
 
-/// Trains `net` in place on `windows` (50 + 10, see [`WindowSpec::TRAIN`]), in batch order `order`.
+/// Trains `net` in place on `windows` (50 + `H` with `H` the net's horizon, see
+/// [`WindowSpec::train`]), in batch order `order`.
 ///
 /// # Errors
-/// No windows, a batch plan that does not fit, a non-finite loss (naming the iteration), or a
-/// tensor error.
+/// No windows, windows of another shape, a batch plan that does not fit, a non-finite loss
+/// (naming the iteration), or a tensor error.
 pub fn train(
     net: &Net,
     windows: &Windows,
@@ -620,8 +680,12 @@ pub fn train(
     order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<History, TrainError> {
-    if windows.is_empty() || windows.spec().span() != WindowSpec::TRAIN.span() {
-        return Err(TrainError::NoWindows);
+    let (spec, horizon) = (windows.spec(), net.horizon());
+    if spec.input != FRAMES_IN || spec.target != horizon.frames() {
+        return Err(TrainError::WindowsDoNotFit { target: spec.target, horizon });
+    }
+    if windows.is_empty() {
+        return Err(TrainError::NoWindows { frames: spec.span() });
     }
     if let BatchOrder::Planned(plan) = order {
         plan.check(cfg, windows.len())?;
@@ -684,21 +748,25 @@ pub fn train(
     Ok(history)
 }
 
-/// A freshly initialised predictor ([`crate::init`]) or `init` (fine-tuning; a fresh embedding
-/// is added when fine-tuning a siMLPe model into a conditioned one).
+/// A freshly initialised predictor ([`crate::init`]) of `horizon`, or `init` (fine-tuning; a fresh
+/// embedding is added when fine-tuning a siMLPe model into a conditioned one).
 ///
 /// # Errors
-/// candle's.
+/// `init` of another horizon ([`TrainError::InitHorizon`]), or candle's.
 pub fn predictor_model(
     seed: u64,
     conditioned: bool,
+    horizon: Horizon,
     init: Option<&PredictorWeights<f32>>,
-) -> candle_core::Result<Predictor> {
+) -> Result<Predictor, TrainError> {
     let fresh;
     let weights = match init {
+        Some(w) if w.horizon != horizon => return Err(TrainError::InitHorizon { init: w.horizon, requested: horizon }),
         Some(w) => w,
         None => {
-            fresh = crate::init::predictor(seed, conditioned);
+            let mut w = crate::init::predictor(seed, conditioned);
+            w.horizon = horizon;
+            fresh = w;
             &fresh
         }
     };
@@ -735,11 +803,13 @@ pub struct Trained<W> {
     pub windows: usize,
 }
 
-/// Trains a predictor on every trial of `trials` (windows `50 + 10`, `stride`), from the seeded
-/// initialisation or from `init` (fine-tuning), in batch order `order`.
+/// Trains a predictor of horizon `cfg.horizon` (`H` frames per forward pass) on every trial of
+/// `trials` (windows `50 + H`, `stride`), from the seeded initialisation or from `init`
+/// (fine-tuning, which keeps the horizon: `init.horizon` must be `cfg.horizon`), in batch order
+/// `order`.
 ///
 /// # Errors
-/// See [`train`].
+/// See [`train`] and [`predictor_model`].
 pub fn train_predictor(
     trials: &[crate::data::Trial],
     stride: usize,
@@ -749,17 +819,18 @@ pub fn train_predictor(
     order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<Trained<PredictorWeights<f32>>, TrainError> {
-    let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
     // The clone shares the parameters (`Var`s are shared handles) and so sees the updates.
-    let model = predictor_model(cfg.seed, conditioned, init)?;
+    let model = predictor_model(cfg.seed, conditioned, cfg.horizon, init)?;
+    let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::train(cfg.horizon) });
     let history = train(&Net::Predictor(model.clone()), &windows, cfg, order, quiet)?;
     Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
 }
 
-/// Trains a classifier on every trial of `trials` (see [`train_predictor`]).
+/// Trains a classifier on every trial of `trials` (see [`train_predictor`]; windows `50 + 10`).
 ///
 /// # Errors
-/// See [`train`].
+/// A one-shot `cfg.horizon` ([`TrainError::OneShotClassifier`]), a class without windows, or see
+/// [`train`].
 pub fn train_classifier(
     trials: &[crate::data::Trial],
     stride: usize,
@@ -768,6 +839,9 @@ pub fn train_classifier(
     order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<Trained<ClassifierWeights<f32>>, TrainError> {
+    if cfg.horizon != Horizon::Rollout {
+        return Err(TrainError::OneShotClassifier);
+    }
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::TRAIN });
     if let Some(class) = windows.class_counts().iter().position(|&count| count == 0).filter(|_| !windows.is_empty()) {
         return Err(TrainError::MissingClass { class, windows: windows.len() });

@@ -1,6 +1,7 @@
 //! The `intentmotion` binary end to end: train on tiny synthetic data → eval → JSON report;
-//! export; bad inputs give a non-zero exit and a clear message; import-pth + predict/classify
-//! reproduce a golden case (feature `shared-data`).
+//! export; a one-shot (`--horizon 25`) predictor through train, fine-tuning, eval and predict;
+//! bad inputs give a non-zero exit and a clear message; import-pth + predict/classify reproduce a
+//! golden case (feature `shared-data`).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -51,6 +52,13 @@ fn fails(args: &[&str]) -> String {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
+}
+
+/// The `frames_out` field of a weight file's header (bytes 10..12, u16 LE): the frames one
+/// forward pass predicts.
+fn frames_out(path: &Path) -> u16 {
+    let bytes = std::fs::read(path).unwrap();
+    u16::from_le_bytes([bytes[10], bytes[11]])
 }
 
 fn number(v: &Value, pointer: &str) -> f64 {
@@ -112,6 +120,10 @@ fn train_eval_export_on_tiny_synthetic_data() {
         assert!(v.is_finite() && v >= 0.0, "{pointer} = {v}");
     }
     assert_eq!(number(&json, "/data/test_fold"), 9.0);
+    // The paper's model: 10 frames per forward pass, in the file and in the report.
+    assert_eq!(frames_out(&predictor), 10);
+    assert_eq!(number(&json, "/models/predictor/frames_per_forward"), 10.0);
+    assert!(table.contains("25-frame rollout (3 forward passes, 10 frames per forward)"), "{table}");
     // The int8 models: same metrics, labelled as int8, close to the f32 figures.
     let int8_report = dir.path("report-int8.json");
     let args = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--stride", "10", "--int8"];
@@ -131,6 +143,51 @@ fn train_eval_export_on_tiny_synthetic_data() {
     let (f32_len, int8_len) =
         (std::fs::metadata(&predictor).unwrap().len(), std::fs::metadata(&quantized).unwrap().len());
     assert!(int8_len * 3 < f32_len, "int8 file {int8_len} B, f32 file {f32_len} B");
+}
+
+/// `--horizon 25`: a one-shot predictor's weight file says 25 frames per forward pass; eval and
+/// predict use its one 25-frame forward pass and say so; fine-tuning keeps the horizon and refuses
+/// another; a one-shot classifier is refused.
+#[test]
+fn one_shot_predictor_trains_evaluates_and_predicts() {
+    let dir = TempDir::new("one-shot");
+    let (predictor, tuned, report) = (dir.path("p25.imw"), dir.path("tuned.imw"), dir.path("report.json"));
+    let common = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--iters", "2", "--batch", "4"];
+    let quiet = ["--quiet", "--stride", "20"];
+    ok(&[&["train"], &common[..], &quiet[..], &["--horizon", "25", "-o", s(&predictor)]].concat());
+    assert_eq!(frames_out(&predictor), 25);
+    // Fine-tuning keeps the init file's horizon, and refuses another.
+    ok(&[&["train"], &common[..], &quiet[..], &["--init", s(&predictor), "-o", s(&tuned)]].concat());
+    assert_eq!(frames_out(&tuned), 25);
+    let err = fails(
+        &[&["train"], &common[..], &quiet[..], &["--init", s(&predictor), "--horizon", "10", "-o", s(&tuned)]].concat(),
+    );
+    assert!(err.contains("--horizon 10 disagrees with --init") && err.contains("predicts 25 frames"), "{err}");
+    let err =
+        fails(&[&["train"], &common[..], &quiet[..], &["--classifier", "--horizon", "25", "-o", s(&tuned)]].concat());
+    assert!(err.contains("--horizon 25") && err.contains("classifier predicts 10 frames"), "{err}");
+    let err = fails(&[&["train"], &common[..], &["--horizon", "15", "-o", s(&tuned)]].concat());
+    assert!(err.contains("horizon must be 10") && err.contains("or 25"), "{err}");
+    let help = ok(&["train", "--help"]);
+    assert!(help.contains("25 (one-shot: a 25-frame prediction is one forward pass)"), "{help}");
+
+    let eval = ["eval", "--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--stride", "10"];
+    let table = ok(&[&eval[..], &["--weights", s(&predictor), "--json", s(&report)]].concat());
+    assert!(table.contains("25-frame one-shot prediction (1 forward pass, 25 frames per forward)"), "{table}");
+    let json: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(number(&json, "/models/predictor/frames_per_forward"), 25.0);
+    let body = number(&json, "/mean/body_l2");
+    assert!(body.is_finite() && body > 0.0, "body L2 {body}");
+
+    let window = window_csv(&dir, "window.csv", None);
+    let predict = ["predict", "--weights", s(&predictor), "--window", s(&window), "--intention", "0"];
+    let all = ok(&[&predict[..], &["--frames", "25"]].concat());
+    let rows: Vec<&str> = all.lines().collect();
+    assert_eq!(rows.len(), 25);
+    assert!(rows.iter().all(|r| r.split(',').count() == 27), "{all}");
+    // Its 10-frame forward is the first 10 of its 25 frames, bit for bit.
+    let first = ok(&[&predict[..], &["--frames", "10"]].concat());
+    assert_eq!(first.lines().collect::<Vec<_>>(), rows[..10]);
 }
 
 /// A 50 × 27 window CSV with `edit` applied to line `line` (1-based, header is line 1).

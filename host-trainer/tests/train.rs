@@ -1,14 +1,17 @@
-//! The trainer: the candle model against core's forward pass, the fused block's gradients, Adam
-//! against a hand-computed PyTorch step, and a short training run that must reduce the loss.
+//! The trainer: the candle model against core's forward pass (10-frame and one-shot predictors),
+//! the fused block's gradients, Adam against a hand-computed PyTorch step, a short training run
+//! that must reduce the loss, and one-shot (25-frame) training.
 
 use candle_core::{Device, Tensor, Var};
-use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Intention, PredictorWeights, Scratch, Window};
-use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows};
+use intentmotion_core::{
+    ClassifierWeights, FEATURES, FRAMES_IN, Horizon, Intention, PredictorWeights, RolloutScratch, Scratch, Window,
+};
+use intentmotion_trainer::data::{SyntheticConfig, Trial, WindowSpec, generate, windows};
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model::{Classifier, Predictor, block};
 use intentmotion_trainer::train::{
-    Adam, BatchOrder, BatchPlan, BatchPlanError, TrainConfig, TrainError, learning_rate, train_classifier,
-    train_predictor,
+    Adam, BatchOrder, BatchPlan, BatchPlanError, Net, TrainConfig, TrainError, learning_rate, predictor_model, train,
+    train_classifier, train_predictor,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -50,36 +53,55 @@ fn max_abs(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
-#[test]
-fn predictor_forward_matches_core() {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
+/// A random predictor of `horizon`: candle's forward (`H` frames) against core's prediction of
+/// the same frames — its 10-frame `forward` for a 10-frame model, its `rollout` (one forward
+/// pass of 25 frames) for a one-shot model — within 1e-5 m.
+fn check_predictor_forward(horizon: Horizon, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut weights = Box::new(PredictorWeights::<f32>::zeroed(true));
+    weights.horizon = horizon;
     random_backbone(&mut weights.backbone, &mut rng);
     randomise(weights.embedding.as_flattened_mut(), &mut rng, 0.0, 1.0);
     let model = Predictor::from_weights(&weights, &Device::Cpu).unwrap();
+    assert_eq!(model.horizon(), horizon);
     let inputs = test_windows(6);
     let labels: Vec<u32> = (0..inputs.len() as u32).map(|i| i % 2).collect();
     let ours = model
         .forward(&batch_tensor(&inputs), &Tensor::from_slice(&labels, labels.len(), &Device::Cpu).unwrap())
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
         .unwrap();
-    let mut scratch = Box::new(Scratch::new());
+    assert_eq!(ours.dims(), [inputs.len(), horizon.frames(), FEATURES]);
+    let ours = ours.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let mut scratch = Box::new(RolloutScratch::new());
     let core: Vec<f32> = inputs
         .iter()
         .zip(&labels)
         .flat_map(|(w, &l)| {
             let intention = Intention::from_label(l as usize).unwrap();
-            weights.forward(w, intention, &mut scratch).as_flattened().to_vec()
+            match horizon {
+                Horizon::Rollout => {
+                    weights.forward(w, intention, &mut Box::new(Scratch::new())).as_flattened().to_vec()
+                }
+                Horizon::OneShot => weights.rollout(w, intention, &mut scratch).as_flattened().to_vec(),
+            }
         })
         .collect();
     let worst = max_abs(&ours, &core);
-    println!("predictor: max |candle − core| = {worst:e} m");
+    println!("predictor ({} frames per forward): max |candle − core| = {worst:e} m", horizon.frames());
     assert!(worst < 1e-5, "max difference {worst} m");
-    // The conversion back is exact.
+    // The conversion back is exact, horizon included.
     assert_eq!(*model.to_weights().unwrap(), *weights);
+}
+
+#[test]
+fn predictor_forward_matches_core() {
+    check_predictor_forward(Horizon::Rollout, 1);
+}
+
+/// A one-shot model's candle forward is core's 25-frame `rollout`, which for it is one forward
+/// pass with IDCT rows 0..25.
+#[test]
+fn one_shot_predictor_forward_matches_core_rollout() {
+    check_predictor_forward(Horizon::OneShot, 4);
 }
 
 #[test]
@@ -318,4 +340,79 @@ fn cross_entropy_matches_hand_computed_values() {
         let got = cross_entropy(&logits, &targets(w)).unwrap().to_scalar::<f32>().unwrap();
         assert!((f64::from(got) - want).abs() < 1e-6, "weights {w:?}: {got} vs {want}");
     }
+}
+
+/// One-shot training: 50 + 25 windows and `[B, 25, 27]` targets through every loss term, a
+/// weight struct that records the horizon, fine-tuning that keeps it, and the refusals: a
+/// one-shot classifier, an initial model of another horizon, windows of another length.
+#[test]
+fn one_shot_training_predicts_25_frames_and_keeps_its_horizon() {
+    let data = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() });
+    let cfg = TrainConfig {
+        iters: 2,
+        batch: 4,
+        lr_max: 1e-3,
+        losses: LossConfig::FULL,
+        horizon: Horizon::OneShot,
+        ..TrainConfig::default()
+    };
+    let trained = train_predictor(&data.trials, 20, true, None, &cfg, BatchOrder::Seeded, true).unwrap();
+    assert_eq!(trained.weights.horizon, Horizon::OneShot);
+    assert_eq!(trained.history.terms, ["re", "v", "vr", "rer", "c"]);
+    assert!(trained.history.total.iter().all(|t| t.is_finite()));
+    let w75 = windows(&data.trials, WindowSpec { stride: 20, ..WindowSpec::train(Horizon::OneShot) });
+    assert_eq!(trained.windows, w75.len());
+    assert!(w75.len() < windows(&data.trials, WindowSpec { stride: 20, ..WindowSpec::TRAIN }).len());
+    // Fine-tuning keeps the horizon; an initial model of the other horizon is refused.
+    let tuned = train_predictor(&data.trials, 20, true, Some(&trained.weights), &cfg, BatchOrder::Seeded, true);
+    assert_eq!(tuned.unwrap().weights.horizon, Horizon::OneShot);
+    let ten = TrainConfig { horizon: Horizon::Rollout, ..cfg };
+    let err = train_predictor(&data.trials, 20, true, Some(&trained.weights), &ten, BatchOrder::Seeded, true).err();
+    assert!(
+        matches!(err, Some(TrainError::InitHorizon { init: Horizon::OneShot, requested: Horizon::Rollout })),
+        "{err:?}"
+    );
+    let message = err.map(|e| e.to_string()).unwrap_or_default();
+    assert!(message.contains("predict 25 frames per forward pass, the run 10"), "{message}");
+    // A classifier is 10 frames per forward only.
+    let err = train_classifier(&data.trials, 20, None, &cfg, BatchOrder::Seeded, true).err();
+    assert!(matches!(err, Some(TrainError::OneShotClassifier)), "{err:?}");
+    // 60-frame windows do not fit a one-shot network.
+    let model = predictor_model(1, true, Horizon::OneShot, None).unwrap();
+    let w60 = windows(&data.trials, WindowSpec { stride: 20, ..WindowSpec::TRAIN });
+    let err = train(&Net::Predictor(model), &w60, &cfg, BatchOrder::Seeded, true).err();
+    assert!(matches!(err, Some(TrainError::WindowsDoNotFit { target: 10, horizon: Horizon::OneShot })), "{err:?}");
+}
+
+/// A reversed training window is the whole 50 + 25 frames reversed: training on a 75-frame trial
+/// with its window reversed by the batch plan gives the same weights as training on the trial
+/// reversed in time (constant end effector and intention, so nothing else differs).
+#[test]
+fn one_shot_reversal_reverses_all_75_frames() {
+    let data = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() });
+    let mut trial = data.trials[0].clone();
+    let span = WindowSpec::train(Horizon::OneShot).span();
+    trial.frames.truncate(span);
+    trial.end_effector = vec![[0.3, -0.2, 1.1]; span];
+    trial.intention = vec![0; span];
+    let mut reversed = trial.clone();
+    reversed.frames.reverse();
+    let cfg = TrainConfig {
+        iters: 1,
+        batch: 1,
+        lr_max: 1e-3,
+        losses: LossConfig::FULL,
+        horizon: Horizon::OneShot,
+        threads: 1,
+        ..TrainConfig::default()
+    };
+    let run = |trial: &Trial, flag: u8| {
+        let plan = BatchPlan::from_bytes(&[0, 0, 0, 0, flag], 1).unwrap();
+        train_predictor(std::slice::from_ref(trial), 1, true, None, &cfg, BatchOrder::Planned(&plan), true).unwrap()
+    };
+    let (flipped, plain) = (run(&trial, 1), run(&reversed, 0));
+    assert_eq!(flipped.windows, 1);
+    assert_eq!(flipped.history.total, plain.history.total);
+    assert_eq!(flipped.weights, plain.weights, "the plan's reversal is not the whole 75-frame window");
+    assert_ne!(run(&trial, 0).weights, plain.weights, "reversal changed nothing");
 }

@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
+use intentmotion_core::{Horizon, PredictorWeights};
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
 
@@ -78,6 +79,11 @@ pub struct RecipeArgs {
     /// Train the intention classifier (L_re + L_v + cross-entropy).
     #[arg(long)]
     pub classifier: bool,
+    /// Frames one forward pass is trained to predict: 10 (the paper; 25 by a 3-step rollout) or 25
+    /// (one-shot: a 25-frame prediction is one forward pass). Predictors only; default 10, or the
+    /// horizon of the --init file, which fine-tuning keeps.
+    #[arg(long, value_name = "FRAMES", value_parser = parse_horizon)]
+    pub horizon: Option<Horizon>,
     /// Predictor recipe: `full` (embedding + all losses) or `simlpe` (no embedding, L_re + L_v).
     #[arg(long, value_enum, default_value_t = Recipe::Full)]
     pub recipe: Recipe,
@@ -178,8 +184,16 @@ pub fn parse_joint(s: &str) -> Result<usize, String> {
     }
 }
 
+/// `--horizon`: `10` ([`Horizon::Rollout`]) or `25` ([`Horizon::OneShot`]).
+pub fn parse_horizon(s: &str) -> Result<Horizon, String> {
+    [Horizon::Rollout, Horizon::OneShot].into_iter().find(|h| s == h.frames().to_string()).ok_or_else(|| {
+        format!("horizon must be 10 (the paper's, 25 frames by a 3-step rollout) or 25 (one-shot), not {s:?}")
+    })
+}
+
 impl RecipeArgs {
-    /// The library's training configuration of these arguments.
+    /// The library's training configuration of these arguments (horizon: `--horizon`, else 10;
+    /// see [`RecipeArgs::predictor_horizon`] for fine-tuning).
     pub fn config(&self) -> TrainConfig {
         let mut losses = match (self.classifier, self.recipe) {
             (false, Recipe::Full) => LossConfig::FULL,
@@ -215,6 +229,28 @@ impl RecipeArgs {
                 ClassWeights::Balanced => ClassWeighting::Balanced,
             },
             threads: self.threads,
+            horizon: self.horizon.unwrap_or(Horizon::Rollout),
+        }
+    }
+
+    /// The horizon of a predictor trained from `init` (the `--init` file, if any): `--horizon`,
+    /// else `init`'s (fine-tuning keeps it), else 10 frames.
+    ///
+    /// # Errors
+    /// A `--horizon` other than `init`'s, naming both.
+    pub fn predictor_horizon(&self, init: Option<&PredictorWeights<f32>>) -> Result<Horizon, String> {
+        match (self.horizon, init) {
+            (Some(asked), Some(w)) if asked != w.horizon => Err(format!(
+                "--horizon {} disagrees with --init {}, which predicts {} frames per forward pass: fine-tuning keeps \
+                 the horizon (leave out --horizon, or pass --horizon {})",
+                asked.frames(),
+                self.init.as_deref().map(|p| p.display().to_string()).unwrap_or_default(),
+                w.horizon.frames(),
+                w.horizon.frames()
+            )),
+            (Some(asked), _) => Ok(asked),
+            (None, Some(w)) => Ok(w.horizon),
+            (None, None) => Ok(Horizon::Rollout),
         }
     }
 

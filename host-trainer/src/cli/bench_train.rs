@@ -1,5 +1,6 @@
 //! `intentmotion bench-train`: training speed, iterations/s and the projected 5000-iteration time.
 
+use intentmotion_core::Horizon;
 use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows};
 use intentmotion_trainer::train::{BatchOrder, Net, TrainConfig, classifier_model, predictor_model, train};
 
@@ -30,7 +31,7 @@ pub fn run(args: &Args) -> CliResult {
     let net = if classifier {
         Net::Classifier(classifier_model(888, None)?)
     } else {
-        Net::Predictor(predictor_model(888, true, None)?)
+        Net::Predictor(predictor_model(888, true, Horizon::Rollout, None)?)
     };
     let warm = TrainConfig { iters: 2, batch, threads, ..TrainConfig::default() };
     train(&net, &windows, &warm, BatchOrder::Seeded, true)?;

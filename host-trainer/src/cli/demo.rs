@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use intentmotion_core::{ClassifierWeights, FRAMES_IN, Intention, Scratch, Window};
+use intentmotion_core::{ClassifierWeights, FRAMES_IN, FRAMES_OUT, Intention, Scratch, Window};
 use intentmotion_trainer::data::{SyntheticConfig, Trial, generate};
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::loss::LossConfig;
@@ -65,10 +65,11 @@ pub fn run(args: &Args) -> CliResult {
         &[("predictor".to_string(), &predictor.history), ("classifier".to_string(), &classifier.history)],
     )?;
     let models = Models { predictor: Some(&predictor.weights), classifier: Some(&classifier.weights) };
+    let (p, parameters) = (&predictor.weights, ClassifierWeights::<f32>::PARAMETERS);
     let ctx = ReportContext {
         models: serde_json::json!({
-            "predictor": model_info(&p_path, predictor_kind(&predictor.weights), predictor.weights.parameters(), "f32"),
-            "classifier": model_info(&c_path, "classifier", ClassifierWeights::<f32>::PARAMETERS, "f32"),
+            "predictor": model_info(&p_path, predictor_kind(p), p.parameters(), "f32", p.horizon.frames()),
+            "classifier": model_info(&c_path, "classifier", parameters, "f32", FRAMES_OUT),
         }),
         data: format!("synthetic: {} trials, test fold {TEST_FOLD}", args.trials),
         test_fold: Some(TEST_FOLD),
@@ -111,7 +112,7 @@ fn write_evaluation(
     ctx: &ReportContext,
 ) -> Result<String, Box<dyn std::error::Error>> {
     let folds = evaluate(test, models, &EvalConfig { hand: ctx.hand, ..EvalConfig::default() })?;
-    let table = report::markdown(&folds);
+    let table = report::markdown(&folds, models.predictor.map(|p| p.horizon));
     write_file(&dir.join("report.json"), serde_json::to_string_pretty(&report::report_json(ctx, &folds))?.as_bytes())?;
     write_file(&dir.join("report.md"), table.as_bytes())?;
     plot::horizon(&dir.join("error_vs_horizon.png"), &report::horizon_curves(&folds))?;

@@ -1,7 +1,8 @@
-//! `intentmotion eval`: a predictor (and classifier) evaluated with 25-frame rollouts, and the
-//! baselines.
+//! `intentmotion eval`: a predictor (and classifier) evaluated with 25-frame rollouts (one
+//! forward pass for a one-shot predictor), and the baselines. The report and the table's first
+//! line say which.
 
-use intentmotion_core::ClassifierWeights;
+use intentmotion_core::{ClassifierWeights, FRAMES_OUT};
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 use intentmotion_trainer::plot;
@@ -39,13 +40,15 @@ pub fn run(args: &Args) -> CliResult {
     let storage = if eval.int8 { "int8" } else { "f32" };
     let mut info = serde_json::Map::new();
     if let (Some(path), Some(p)) = (&eval.weights, &predictor) {
-        info.insert("predictor".into(), model_info(path, predictor_kind(p), p.parameters(), storage));
+        let frames = p.horizon.frames();
+        info.insert("predictor".into(), model_info(path, predictor_kind(p), p.parameters(), storage, frames));
     }
     if let (Some(path), Some(_)) = (&eval.classifier, &classifier) {
-        info.insert("classifier".into(), model_info(path, "classifier", ClassifierWeights::<f32>::PARAMETERS, storage));
+        let parameters = ClassifierWeights::<f32>::PARAMETERS;
+        info.insert("classifier".into(), model_info(path, "classifier", parameters, storage, FRAMES_OUT));
     }
     let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: eval.hand };
-    let table = report::markdown(&folds);
+    let table = report::markdown(&folds, predictor.as_ref().map(|p| p.horizon));
     println!("{table}");
     if let Some(path) = &eval.json {
         write_file(path, serde_json::to_string_pretty(&report::report_json(&ctx, &folds))?.as_bytes())?;

@@ -17,9 +17,23 @@ pub fn join(values: &[f32]) -> String {
     values.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",")
 }
 
-/// `{"file", "kind", "parameters", "storage"}` of a loaded model.
-pub fn model_info(path: &Path, kind: &str, parameters: usize, storage: &str) -> serde_json::Value {
-    serde_json::json!({ "file": path.display().to_string(), "kind": kind, "parameters": parameters, "storage": storage })
+/// `{"file", "kind", "parameters", "storage", "frames_per_forward"}` of a loaded model
+/// (`frames_per_forward`: 10, or 25 for a one-shot predictor, whose 25-frame prediction is one
+/// forward pass).
+pub fn model_info(
+    path: &Path,
+    kind: &str,
+    parameters: usize,
+    storage: &str,
+    frames_per_forward: usize,
+) -> serde_json::Value {
+    serde_json::json!({
+        "file": path.display().to_string(),
+        "kind": kind,
+        "parameters": parameters,
+        "storage": storage,
+        "frames_per_forward": frames_per_forward,
+    })
 }
 
 /// The kind of a predictor as reports and messages name it.

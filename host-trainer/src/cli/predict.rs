@@ -28,7 +28,7 @@ pub struct Args {
     /// Let this intention classifier choose the intention (with --frames 25: at each of the 3 rollout steps).
     #[arg(long, conflicts_with = "intention")]
     classifier: Option<PathBuf>,
-    /// 10 (one forward) or 25 (autoregressive rollout).
+    /// 10 (one forward) or 25 (one forward of a one-shot predictor, else a 3-step autoregressive rollout).
     #[arg(long, default_value_t = 10, value_parser = parse_frames)]
     frames: usize,
 }
@@ -47,7 +47,7 @@ fn parse_frames(s: &str) -> Result<usize, String> {
     match s {
         "10" => Ok(10),
         "25" => Ok(25),
-        _ => Err(format!("frames must be 10 (one forward) or 25 (rollout), not {s:?}")),
+        _ => Err(format!("frames must be 10 (one forward) or 25 (one-shot forward or rollout), not {s:?}")),
     }
 }
 

@@ -1,10 +1,14 @@
 //! `intentmotion train`: a predictor or the intention classifier trained on the trials of `--data`.
+//!
+//! A predictor predicts `--horizon` frames per forward pass (10, the paper's; or 25, one-shot) and
+//! trains on 50 + `H`-frame windows; the weight file records the horizon (`frames_out`).
 
 use std::path::PathBuf;
 
+use intentmotion_core::Horizon;
 use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 use intentmotion_trainer::report;
-use intentmotion_trainer::train::{BatchOrder, BatchPlan, train_classifier, train_predictor};
+use intentmotion_trainer::train::{BatchOrder, BatchPlan, TrainConfig, train_classifier, train_predictor};
 
 use super::CliResult;
 use super::args::{DataArgs, RecipeArgs};
@@ -25,7 +29,8 @@ pub struct Args {
     #[arg(long)]
     history: Option<PathBuf>,
     /// Train on the batches and reversals in this file instead of the seeded ones (layout:
-    /// `BatchPlan` in the library docs; made by `host-trainer/tools/pytorch_lockstep.py order`).
+    /// `BatchPlan` in the library docs; made by `host-trainer/tools/pytorch_lockstep.py order`, for
+    /// the 60-frame windows of --horizon 10). Its indices count this run's 50 + H-frame windows.
     #[arg(long)]
     batch_order: Option<PathBuf>,
 }
@@ -33,6 +38,11 @@ pub struct Args {
 /// Trains, writes the weight file (and the history), and reports the run on stderr.
 pub fn run(args: &Args) -> CliResult {
     let Args { data, recipe, output, history, batch_order } = args;
+    if recipe.classifier && recipe.horizon == Some(Horizon::OneShot) {
+        return Err("--horizon 25 trains a one-shot predictor; the classifier predicts 10 frames per forward pass \
+                    (its head pools DCT rows 0..10): leave out --horizon or --classifier"
+            .into());
+    }
     let (trials, line) = training_trials(data)?;
     eprintln!("{line}");
     let cfg = recipe.config();
@@ -50,9 +60,16 @@ pub fn run(args: &Args) -> CliResult {
         (t.weights.to_weight_file(), t.history, format!("classifier, {} windows", t.windows))
     } else {
         let init = recipe.init.as_deref().map(load_predictor).transpose()?;
+        let cfg = TrainConfig { horizon: recipe.predictor_horizon(init.as_deref())?, ..cfg };
         let t =
             train_predictor(&trials, recipe.stride, recipe.conditioned(), init.as_deref(), &cfg, order, recipe.quiet)?;
-        (t.weights.to_weight_file(), t.history, format!("{}, {} windows", predictor_kind(&t.weights), t.windows))
+        let kind = predictor_kind(&t.weights);
+        let frames = t.weights.horizon.frames();
+        (
+            t.weights.to_weight_file(),
+            t.history,
+            format!("{kind} ({frames} frames per forward pass), {} windows", t.windows),
+        )
     };
     write_file(output, &bytes)?;
     if let Some(path) = history {

@@ -15,7 +15,8 @@
 //! `dhd-handover` trials: 12 MB instead of 340 MB). [`Windows::gather`] copies a batch into flat
 //! buffers. `&[Frame]` flattens to `&[f32]` with `as_flattened()`.
 
-use intentmotion_core::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
+use intentmotion_core::Horizon;
+use intentmotion_core::dims::{FEATURES, FRAMES_IN, Frame, ROLLOUT_FRAMES};
 
 use super::Trial;
 
@@ -28,17 +29,25 @@ pub const LABEL_FRAMES: usize = 10;
 pub struct WindowSpec {
     /// Observed frames ([`FRAMES_IN`]).
     pub input: usize,
-    /// Predicted frames: [`FRAMES_OUT`] for training, [`ROLLOUT_FRAMES`] for evaluation.
+    /// Predicted frames: the model's horizon `H` (10 or 25) for training, [`ROLLOUT_FRAMES`] for
+    /// evaluation.
     pub target: usize,
     /// Frames between the starts of consecutive windows.
     pub stride: usize,
 }
 
 impl WindowSpec {
-    /// Training windows: 50 in, 10 out, stride 1.
-    pub const TRAIN: Self = Self { input: FRAMES_IN, target: FRAMES_OUT, stride: 1 };
+    /// Training windows of the paper's 10-frame predictor (and the classifier): 50 in, 10 out,
+    /// stride 1.
+    pub const TRAIN: Self = Self::train(Horizon::Rollout);
     /// Evaluation windows: 50 in, 25 out (the rollout), stride 1.
     pub const EVAL: Self = Self { input: FRAMES_IN, target: ROLLOUT_FRAMES, stride: 1 };
+
+    /// Training windows of a model that predicts `horizon.frames()` (`H`) frames per forward
+    /// pass: 50 in, `H` out, stride 1.
+    pub const fn train(horizon: Horizon) -> Self {
+        Self { input: FRAMES_IN, target: horizon.frames(), stride: 1 }
+    }
 
     /// Frames a window spans (`input + target`).
     pub fn span(&self) -> usize {
