@@ -5,8 +5,10 @@
 //! class, and the classifier + predictor pipeline on three synthetic windows; then feeds a
 //! baked-in UART stream of protocol lines to a [`Session`], checking every reply. Prints one line
 //! per check, the peak stack and sizes, and `N passed, M failed`; exits through semihosting with
-//! status 0 only if nothing failed. `bench_start`/`bench_stop` bracket one predictor and one
-//! classifier forward for `count-insns.sh`.
+//! status 0 only if nothing failed. `bench_start`/`bench_stop` bracket, in this order, for
+//! `count-cycles.sh` (and `count-insns.sh`): 0 one predictor forward, 1 one classifier forward,
+//! 2 one 25-frame pipeline command through the [`Session`] (line in, classifier, prediction, reply
+//! out), 3 one temporal layer and 4 one LayerNorm + residual add (block 0's).
 #![no_std]
 #![no_main]
 
@@ -217,7 +219,9 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     );
     measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, scratch));
     measure::counted(|| CLASSIFIER.classify(black_box(&window), scratch));
-    measure::counted(|| session.handle_line(black_box(pipeline), reply));
+    if measure::counted(|| session.handle_line(black_box(pipeline), reply)).is_err() {
+        say!("FAIL the measured pipeline reply did not fit its buffer");
+    }
     // The parts of one block, on the window's values laid out as `[27][50]`.
     let z: [[f32; FRAMES_IN]; FEATURES] = core::array::from_fn(|f| core::array::from_fn(|k| window.frames()[k][f]));
     let block = &PREDICTOR.backbone.blocks[0];
