@@ -79,7 +79,7 @@ impl<E: Element> Backbone<E> {
             }
         }
         for block in &self.blocks {
-            block.temporal.apply_temporal(feature_major, temporal);
+            block.apply_temporal(feature_major, temporal);
             add_layer_norm(feature_major, temporal, &block.alpha, &block.beta);
         }
     }

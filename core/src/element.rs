@@ -6,17 +6,21 @@
 //!   [`Element::rescale`]);
 //! - the temporal layers' product: f32 tables run the f32 kernel of [`crate::linear`], int8
 //!   tables the integer kernel of [`crate::qmatmul`] (int16 activations, exact i32 sums), chosen
-//!   through [`Element::as_int8`];
+//!   through [`Element::as_int8_temporal`];
 //! - how their tensors are visited by a reader or writer ([`Element::visit`]).
 //!
 //! **int8 scheme.** `W[i][o] ≈ q[i][o] · scale[o]` with `|q| ≤ 127`, the scale following each
-//! output channel's largest weight (see [`crate::quantize`]).
+//! output channel's largest weight (see [`crate::quantize`]). A temporal layer's row 0, which
+//! multiplies the DC coefficient of absolute positions (the largest activation by far), keeps
+//! 8 more bits: `W[0][o] ≈ (q[0][o] + fine[o] / 256) · scale[o]`, one more `i8` per output.
 //!
 //! Scales are stored as bf16 (the upper 16 bits of an f32): the quantizer picks a scale that is
 //! exactly representable, so nothing is lost, and the 2-byte scales keep the int8 predictor's
 //! tables under 140 KB.
 //!
-//! This module is the bottom of the crate's imports: it uses nothing else of the crate.
+//! This module is the bottom of the crate's imports: it uses nothing of the crate but its sizes.
+
+use crate::dims::FRAMES_IN;
 
 /// How the weight elements are stored (a weight file's storage tag).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,6 +57,8 @@ pub trait TensorVisitor {
 pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     /// Per-output-channel scales of a layer with `N` outputs: `()` for f32, bf16 bits for i8.
     type Scales<const N: usize>: Copy + PartialEq + core::fmt::Debug + Send + Sync;
+    /// A temporal layer's DC-row refinement: `()` for f32, `[i8; 50]` (1/256 steps) for i8.
+    type DcFine: Copy + PartialEq + core::fmt::Debug + Send + Sync;
     /// The zero element.
     const ZERO: Self;
     /// The weight-file storage tag of this element type.
@@ -61,14 +67,22 @@ pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     fn widen(self) -> f32;
     /// Scales of an all-zero layer.
     fn unit_scales<const N: usize>() -> Self::Scales<N>;
+    /// The refinement of an all-zero layer.
+    fn unit_dc_fine() -> Self::DcFine;
     /// Applies the per-output-channel scales to one accumulated output row.
     fn rescale<const N: usize>(row: &mut [f32; N], scales: &Self::Scales<N>);
-    /// A matrix's parts as int8: `Some` for i8 storage, `None` for f32 (which products use to
-    /// pick their kernel at compile time).
-    fn as_int8<'a, const IN: usize, const OUT: usize>(
-        weight: &'a [[Self; OUT]; IN],
-        scales: &'a Self::Scales<OUT>,
-    ) -> Option<Int8Matrix<'a, IN, OUT>>;
+    /// A temporal layer's parts as int8: `Some` for i8 storage, `None` for f32 (which the layer
+    /// uses to pick its kernel at compile time).
+    fn as_int8_temporal<'a>(
+        weight: &'a [[Self; FRAMES_IN]; FRAMES_IN],
+        scales: &'a Self::Scales<FRAMES_IN>,
+        dc_fine: &'a Self::DcFine,
+    ) -> Option<Int8Temporal<'a>>;
+    /// Visits a temporal layer's DC-row refinement (nothing for f32).
+    ///
+    /// # Errors
+    /// The visitor's.
+    fn visit_dc_fine<V: TensorVisitor>(dc_fine: &mut Self::DcFine, visitor: &mut V) -> Result<(), V::Error>;
     /// Visits one matrix's elements, then its scales (see [`crate::format`]).
     ///
     /// # Errors
@@ -82,6 +96,7 @@ pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
 
 impl Element for f32 {
     type Scales<const N: usize> = ();
+    type DcFine = ();
     const ZERO: Self = 0.0;
     const STORAGE: Storage = Storage::F32;
 
@@ -92,15 +107,18 @@ impl Element for f32 {
 
     fn unit_scales<const N: usize>() {}
 
+    fn unit_dc_fine() {}
+
     #[inline(always)]
     fn rescale<const N: usize>(_row: &mut [f32; N], _scales: &()) {}
 
     #[inline(always)]
-    fn as_int8<'a, const IN: usize, const OUT: usize>(
-        _: &'a [[f32; OUT]; IN],
-        _: &'a (),
-    ) -> Option<Int8Matrix<'a, IN, OUT>> {
+    fn as_int8_temporal<'a>(_: &'a [[f32; FRAMES_IN]; FRAMES_IN], _: &'a (), _: &'a ()) -> Option<Int8Temporal<'a>> {
         None
+    }
+
+    fn visit_dc_fine<V: TensorVisitor>(_: &mut (), _: &mut V) -> Result<(), V::Error> {
+        Ok(())
     }
 
     fn visit<V: TensorVisitor, const OUT: usize>(elements: &mut [f32], _: &mut (), v: &mut V) -> Result<(), V::Error> {
@@ -108,13 +126,15 @@ impl Element for f32 {
     }
 }
 
-/// The parts of an int8 matrix `IN → OUT`, borrowed.
+/// The parts of an int8 temporal layer `50 → 50`, borrowed.
 #[derive(Clone, Copy, Debug)]
-pub struct Int8Matrix<'a, const IN: usize, const OUT: usize> {
-    /// `[IN][OUT]` quantized weights, input-major.
-    pub weight: &'a [[i8; OUT]; IN],
-    /// `[OUT]` bf16 scales.
-    pub scales: &'a [u16; OUT],
+pub struct Int8Temporal<'a> {
+    /// `[50][50]` quantized weights, input-major.
+    pub weight: &'a [[i8; FRAMES_IN]; FRAMES_IN],
+    /// `[50]` bf16 scales.
+    pub scales: &'a [u16; FRAMES_IN],
+    /// `[50]` refinement of row 0, in 1/256 steps.
+    pub dc_fine: &'a [i8; FRAMES_IN],
 }
 
 /// The f32 whose upper 16 bits are `bits` (a bf16 value, exactly).
@@ -125,6 +145,7 @@ pub fn bf16_to_f32(bits: u16) -> f32 {
 
 impl Element for i8 {
     type Scales<const N: usize> = [u16; N];
+    type DcFine = [i8; FRAMES_IN];
     const ZERO: Self = 0;
     const STORAGE: Storage = Storage::Int8;
 
@@ -137,6 +158,10 @@ impl Element for i8 {
         [0x3F80; N] // 1.0
     }
 
+    fn unit_dc_fine() -> [i8; FRAMES_IN] {
+        [0; FRAMES_IN]
+    }
+
     #[inline(always)]
     fn rescale<const N: usize>(row: &mut [f32; N], scales: &[u16; N]) {
         for (value, &scale) in row.iter_mut().zip(scales) {
@@ -145,11 +170,16 @@ impl Element for i8 {
     }
 
     #[inline(always)]
-    fn as_int8<'a, const IN: usize, const OUT: usize>(
-        weight: &'a [[i8; OUT]; IN],
-        scales: &'a [u16; OUT],
-    ) -> Option<Int8Matrix<'a, IN, OUT>> {
-        Some(Int8Matrix { weight, scales })
+    fn as_int8_temporal<'a>(
+        weight: &'a [[i8; FRAMES_IN]; FRAMES_IN],
+        scales: &'a [u16; FRAMES_IN],
+        dc_fine: &'a [i8; FRAMES_IN],
+    ) -> Option<Int8Temporal<'a>> {
+        Some(Int8Temporal { weight, scales, dc_fine })
+    }
+
+    fn visit_dc_fine<V: TensorVisitor>(dc_fine: &mut [i8; FRAMES_IN], v: &mut V) -> Result<(), V::Error> {
+        v.i8s(dc_fine)
     }
 
     fn visit<V: TensorVisitor, const OUT: usize>(

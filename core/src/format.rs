@@ -6,7 +6,7 @@
 //! ```text
 //! offset  size  field
 //!  0      4     magic "IMWF"
-//!  4      2     version (1), u16 LE
+//!  4      2     version (2), u16 LE; version 1 (int8 without the DC refinement) is still read for f32
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48,
@@ -19,8 +19,9 @@
 //! 48 × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
 //! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
 //! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
-//! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements. Every f32 and scale must be
-//! finite and scales non-negative.
+//! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements, and a temporal matrix is
+//! followed by its 50 `i8` DC-row refinements (see [`crate::element`]). Every f32 and scale must
+//! be finite and scales non-negative.
 
 use core::fmt;
 
@@ -35,7 +36,9 @@ use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, Predicto
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
+/// The earlier version, still read for f32 files (their layout did not change).
+pub const VERSION_F32_ONLY: u16 = 1;
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 32;
 /// The dims every file must carry, in header order.
@@ -200,7 +203,8 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         return Err(FormatError::BadMagic);
     }
     let version = u16_at(4);
-    if version != VERSION {
+    let storage_byte = head.get(7).copied().unwrap_or(u8::MAX);
+    if version != VERSION && !(version == VERSION_F32_ONLY && storage_byte == Storage::F32 as u8) {
         return Err(FormatError::UnsupportedVersion { found: version });
     }
     let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
@@ -210,7 +214,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         2 => ModelKind::Classifier,
         found => return Err(FormatError::UnknownKind { found }),
     };
-    let storage = match head.get(7).copied().unwrap_or(u8::MAX) {
+    let storage = match storage_byte {
         0 => Storage::F32,
         1 => Storage::Int8,
         found => return Err(FormatError::UnknownStorage { found }),
@@ -369,8 +373,9 @@ impl<E: Element> Backbone<E> {
     ) -> Result<(), V::Error> {
         self.fc_in.visit(v)?;
         between(v)?;
-        for Block { temporal, alpha, beta } in &mut self.blocks {
+        for Block { temporal, dc_fine, alpha, beta } in &mut self.blocks {
             temporal.visit(v)?;
+            E::visit_dc_fine(dc_fine, v)?;
             v.f32s(alpha)?;
             v.f32s(beta)?;
         }
@@ -670,9 +675,18 @@ mod tests {
     #[test]
     fn wrong_version_kind_and_storage_are_named() {
         let mut f = Fixture::new();
-        let mut v2 = f.file.clone();
-        v2[4..6].copy_from_slice(&2u16.to_le_bytes());
-        f.rejects(&v2, FormatError::UnsupportedVersion { found: 2 });
+        let mut v3 = f.file.clone();
+        v3[4..6].copy_from_slice(&3u16.to_le_bytes());
+        f.rejects(&v3, FormatError::UnsupportedVersion { found: 3 });
+        // Version 1 is still read for f32 files (same layout), never for int8 ones (no DC refinement).
+        let mut v1 = f.file.clone();
+        v1[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
+        assert!(read_predictor(&v1, &mut *f.weights).is_ok());
+        assert!(*f.weights == *f.expected);
+        let mut v1_int8 = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
+        v1_int8[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
+        let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
+        assert_eq!(read_predictor(&v1_int8, &mut *q), Err(FormatError::UnsupportedVersion { found: 1 }));
 
         let classifier_file = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
         f.rejects(&classifier_file, FormatError::WrongKind { wanted: "predictor", found: ModelKind::Classifier });

@@ -7,9 +7,7 @@
 //! host build and a Cortex-M4F build produce bit-identical outputs, however each target's
 //! compiler schedules or vectorises the independent outputs.
 
-use crate::dims::FRAMES_IN;
 use crate::element::Element;
-use crate::qmatmul;
 
 /// Output rows computed together (register blocking over rows: each weight load is reused this
 /// often): 5 on the Cortex-M4F, 9 on hosts (27 = 3 × 9 rows in the temporal layers).
@@ -232,18 +230,6 @@ impl<E: Element, const IN: usize, const OUT: usize> Matrix<E, IN, OUT> {
         matmul(input, &self.weight, out);
         for row in out.iter_mut() {
             E::rescale(row, &self.scales);
-        }
-    }
-}
-
-impl<E: Element> Matrix<E, FRAMES_IN, FRAMES_IN> {
-    /// A temporal layer, `[R][50] → [R][50]`: the f32 kernel for f32 weights, the integer kernel
-    /// ([`qmatmul::temporal`]: int16 activations, exact i32 sums) for int8 weights.
-    #[inline]
-    pub fn apply_temporal<const R: usize>(&self, input: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
-        match E::as_int8(&self.weight, &self.scales) {
-            Some(int8) => qmatmul::temporal(int8, input, out),
-            None => self.apply(input, out),
         }
     }
 }

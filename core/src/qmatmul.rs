@@ -3,19 +3,26 @@
 //!
 //! A temporal layer computes `out[f][o] = Σ_i x[f][i] · W[i][o]` for the 27 feature rows `f`
 //! over the 50 DCT coefficients `i`, with `W[i][o] ≈ q[i][o] · s[o]` (see [`crate::element`]).
-//! Every scale, in order:
+//!
+//! **The DC coefficient stays in f32.** Input `i = 0` is the DC coefficient of absolute positions
+//! (√50 × the window's mean position, metres), tens of times larger than the motion coefficients
+//! `i ≥ 1`. Quantized with them to one 16-bit scale per row, it left the motion coefficients a
+//! few bits and cost a siMLPe model +45 % body error; so its term is one f32 multiply-add per
+//! output, and the integer sum covers the 49 motion coefficients. Every scale, in order:
 //!
 //! ```text
-//! 1. activations, per row f:  k[f] = 14 − ⌊log2 max_i |x[f][i]|⌋, clamped to ±K_LIMIT, so max |x|·2^k ∈ [2^14, 2^15)
-//!                             a[f][i] = round_half_even(x[f][i] · 2^k[f]), saturated to i16   (exact power-of-two scale)
-//! 2. weights, per layer:      w[o][i] = q[i][o] widened to i16, output-major
-//! 3. products:                acc[f][o] = Σ_i a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 50 · 32767 · 127 < 2^31)
-//! 4. back to f32:             out[f][o] = (f32(acc[f][o]) · s[o]) · 2^-k[f]
+//! 1. activations, per row f:  k[f] = 14 − ⌊log2 max_{i≥1} |x[f][i]|⌋, clamped to ±K_LIMIT, so max |x|·2^k ∈ [2^14, 2^15)
+//!                             a[f][i] = round_half_even(x[f][i] · 2^k[f]), saturated to i16, i ≥ 1   (exact power-of-two scale)
+//! 2. weights, per layer:      w[o][i] = q[i][o] widened to i16, output-major, i ≥ 1;
+//!                             dc[o] = (256 · q[0][o] + fine[o]) · (s[o] · 2^-8)   (exact in f32)
+//! 3. products:                acc[f][o] = Σ_{i≥1} a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 49 · 32768 · 128 < 2^31)
+//! 4. back to f32:             out[f][o] = (f32(acc[f][o]) · s[o]) · 2^-k[f] + x[f][0] · dc[o]
 //! ```
 //!
 //! **Layout, chosen for the Cortex-M4's DSP multiplies.** Activations and weights are packed in
-//! pairs along `i`, two i16 per `u32` (`lo = a[2p]`, `hi = a[2p + 1]`): activations `[27][25]`
-//! words per row, weights `[50][25]` words per output. One 32-bit load then feeds two
+//! pairs of motion coefficients, two i16 per `u32` (pair `p`: `lo = a[2p + 1]`, `hi = a[2p + 2]`,
+//! the last pair's `hi` is 0): activations `[27][25]` words per row, weights `[50][25]` words per
+//! output. One 32-bit load then feeds two
 //! multiply-adds, which LLVM emits as `smlabb` (low × low) and `smlatt` (high × high), one cycle
 //! each, from the plain Rust of [`dual_mac`]. The register tile is 3 rows × 2 outputs on the
 //! Cortex-M4F: 6 accumulators, 3 + 2 operands and the two base pointers fit its 13 free core
@@ -27,10 +34,16 @@
 //! loop over unpacked i16 values; tests compare it with the tiled kernel bit for bit.
 
 use crate::dims::FRAMES_IN;
-use crate::element::{Int8Matrix, bf16_to_f32};
+use crate::element::{Int8Temporal, bf16_to_f32};
 
-/// Input pairs of a temporal layer (50 inputs).
+/// Pairs of motion coefficients `1..50` (the last one padded with 0).
 pub const PAIRS: usize = FRAMES_IN / 2;
+
+/// Motion coefficient `2p + 1 + half` of `row`, or 0 for the padding.
+#[inline(always)]
+fn motion<T: Copy + Default>(row: &[T; FRAMES_IN], p: usize, half: usize) -> T {
+    row.get(p.wrapping_mul(2).wrapping_add(1).wrapping_add(half)).copied().unwrap_or_default()
+}
 
 /// Output rows computed together: 3 on the Cortex-M4F (see the module docs), 9 on hosts.
 const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 3 } else { 9 };
@@ -72,58 +85,63 @@ fn dual_mac(acc: i32, x: u32, w: u32) -> i32 {
     acc.wrapping_add(lo).wrapping_add(hi)
 }
 
-/// Step 1 for one row: writes the packed i16 activations of `x` and returns their exponent `k`.
+/// Step 1 for one row: writes the packed i16 activations of the motion coefficients `x[1..50]`
+/// and returns their exponent `k`.
 #[inline(always)]
 fn quantize_row(x: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
     // The largest |x| as bits: shifted left by one, a float's bit pattern loses its sign and
     // orders like its magnitude.
-    let max_bits = x.iter().fold(0u32, |max, v| max.max(v.to_bits() << 1));
+    let max_bits = x.iter().skip(1).fold(0u32, |max, v| max.max(v.to_bits() << 1));
     let exponent = ((max_bits >> 24) as i32).wrapping_sub(127);
     let k = 14i32.wrapping_sub(exponent).clamp(-K_LIMIT, K_LIMIT);
     let scale = pow2(k);
-    let (pairs, _) = x.as_chunks::<2>();
-    for (word, &[x0, x1]) in out.iter_mut().zip(pairs) {
-        *word = pack(to_i16(x0 * scale), to_i16(x1 * scale));
+    for (p, word) in out.iter_mut().enumerate() {
+        *word = pack(to_i16(motion(x, p, 0) * scale), to_i16(motion(x, p, 1) * scale));
     }
     k
 }
 
-/// Step 2: the layer's weights widened to i16 pairs, output-major: word `[o][p]` holds
-/// `q[2p][o]` and `q[2p + 1][o]`.
+/// Step 2: the layer's motion-coefficient weights widened to i16 pairs, output-major (word
+/// `[o][p]` holds `q[2p + 1][o]` and `q[2p + 2][o]`), and the DC row in f32.
 #[inline(always)]
-fn pack_weights(q: &[[i8; FRAMES_IN]; FRAMES_IN]) -> [[u32; PAIRS]; FRAMES_IN] {
-    let (pairs, _) = q.as_chunks::<2>();
-    let mut out = [[0u32; PAIRS]; FRAMES_IN];
-    for (o, column) in out.iter_mut().enumerate() {
-        for (word, [even, odd]) in column.iter_mut().zip(pairs) {
-            let w0 = even.get(o).copied().unwrap_or(0);
-            let w1 = odd.get(o).copied().unwrap_or(0);
-            *word = pack(i16::from(w0), i16::from(w1));
+fn pack_weights(m: Int8Temporal<'_>) -> ([[u32; PAIRS]; FRAMES_IN], [f32; FRAMES_IN]) {
+    let mut words = [[0u32; PAIRS]; FRAMES_IN];
+    for (o, column) in words.iter_mut().enumerate() {
+        let q = |i: usize| m.weight.get(i).and_then(|row| row.get(o)).copied().unwrap_or(0);
+        for (p, word) in column.iter_mut().enumerate() {
+            let i = p.wrapping_mul(2).wrapping_add(1);
+            *word = pack(i16::from(q(i)), i16::from(q(i.wrapping_add(1))));
         }
     }
-    out
+    let dc = core::array::from_fn(|o| dc_weight(m, o));
+    (words, dc)
+}
+
+/// The DC row's weight for output `o` in f32: `(256 · q[0][o] + fine[o]) · (s[o] · 2^-8)`, exact.
+#[inline(always)]
+fn dc_weight(m: Int8Temporal<'_>, o: usize) -> f32 {
+    let q = m.weight.first().and_then(|row| row.get(o)).map_or(0, |&q| i32::from(q));
+    let fine = m.dc_fine.get(o).map_or(0, |&f| i32::from(f));
+    let scale = bf16_to_f32(m.scales.get(o).copied().unwrap_or(0));
+    q.wrapping_mul(256).wrapping_add(fine) as f32 * (scale * pow2(-8))
 }
 
 /// One temporal layer with int8 weights: `out[r] = m · a[r]` for each of the `R` rows,
-/// `[R][50] → [R][50]` (steps 1–4 above). Uses 7.8 KB of stack for the packed operands.
+/// `[R][50] → [R][50]` (steps 1–4 above). Uses 8 KB of stack for the packed operands.
 #[inline(never)]
-pub fn temporal<const R: usize>(
-    m: Int8Matrix<'_, FRAMES_IN, FRAMES_IN>,
-    a: &[[f32; FRAMES_IN]; R],
-    out: &mut [[f32; FRAMES_IN]; R],
-) {
+pub fn temporal<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
     products::<R, TILE_ROWS, TILE_COLS>(m, a, out);
 }
 
 /// Steps 1–4 in `TR × TC` register tiles.
 #[inline(always)]
 fn products<const R: usize, const TR: usize, const TC: usize>(
-    m: Int8Matrix<'_, FRAMES_IN, FRAMES_IN>,
+    m: Int8Temporal<'_>,
     a: &[[f32; FRAMES_IN]; R],
     out: &mut [[f32; FRAMES_IN]; R],
 ) {
     const { assert!(R.is_multiple_of(TR)) };
-    let weights = pack_weights(m.weight);
+    let (weights, dc) = pack_weights(m);
     let mut rows = [[0u32; PAIRS]; R];
     let mut back = [0.0f32; R];
     for ((packed, back), x) in rows.iter_mut().zip(back.iter_mut()).zip(a) {
@@ -131,9 +149,11 @@ fn products<const R: usize, const TR: usize, const TC: usize>(
     }
     let (row_tiles, _) = rows.as_chunks::<TR>();
     let (back_tiles, _) = back.as_chunks::<TR>();
+    let (a_tiles, _) = a.as_chunks::<TR>();
     let (out_tiles, _) = out.as_chunks_mut::<TR>();
-    for ((x, back), out) in row_tiles.iter().zip(back_tiles).zip(out_tiles) {
-        row_tile::<TR, TC>(x, &weights, m.scales, back, out);
+    for (((x, back), a), out) in row_tiles.iter().zip(back_tiles).zip(a_tiles).zip(out_tiles) {
+        let x_dc: [f32; TR] = core::array::from_fn(|t| a.get(t).map_or(0.0, |row| row[0]));
+        row_tile::<TR, TC>(x, &weights, m.scales, &dc, back, &x_dc, out);
     }
 }
 
@@ -143,19 +163,22 @@ fn row_tile<const TR: usize, const TC: usize>(
     x: &[[u32; PAIRS]; TR],
     weights: &[[u32; PAIRS]; FRAMES_IN],
     scales: &[u16; FRAMES_IN],
+    dc: &[f32; FRAMES_IN],
     back: &[f32; TR],
+    x_dc: &[f32; TR],
     out: &mut [[f32; FRAMES_IN]; TR],
 ) {
     const { assert!(FRAMES_IN.is_multiple_of(TC)) };
     let (weight_tiles, _) = weights.as_chunks::<TC>();
     let (scale_tiles, _) = scales.as_chunks::<TC>();
-    for (j, (w, s)) in weight_tiles.iter().zip(scale_tiles).enumerate() {
+    let (dc_tiles, _) = dc.as_chunks::<TC>();
+    for (j, ((w, s), dc)) in weight_tiles.iter().zip(scale_tiles).zip(dc_tiles).enumerate() {
         let acc = tile::<TR, TC>(x, w);
         let o0 = j.wrapping_mul(TC);
-        for ((out_row, acc_row), &back) in out.iter_mut().zip(&acc).zip(back) {
+        for (((out_row, acc_row), &back), &x_dc) in out.iter_mut().zip(&acc).zip(back).zip(x_dc) {
             if let Some(dst) = out_row.get_mut(o0..).and_then(<[f32]>::first_chunk_mut::<TC>) {
-                for ((d, &sum), &scale) in dst.iter_mut().zip(acc_row).zip(s) {
-                    *d = (sum as f32 * bf16_to_f32(scale)) * back;
+                for (((d, &sum), &scale), &dc) in dst.iter_mut().zip(acc_row).zip(s).zip(dc) {
+                    *d = (sum as f32 * bf16_to_f32(scale)) * back + x_dc * dc;
                 }
             }
         }
@@ -198,26 +221,31 @@ fn pair<const TR: usize, const TC: usize, const P: usize>(
 
 /// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal`] must equal
 /// bit for bit (tests).
-pub fn reference<const R: usize>(
-    m: Int8Matrix<'_, FRAMES_IN, FRAMES_IN>,
-    a: &[[f32; FRAMES_IN]; R],
-    out: &mut [[f32; FRAMES_IN]; R],
-) {
+pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
     for (x, out_row) in a.iter().zip(out.iter_mut()) {
         let mut packed = [0u32; PAIRS];
         let k = quantize_row(x, &mut packed);
+        // values[i] for the motion coefficients i = 1..50
         let values: [i32; FRAMES_IN] = core::array::from_fn(|i| {
-            let word = packed.get(i / 2).copied().unwrap_or(0);
-            i32::from(if i % 2 == 0 { word as i16 } else { (word >> 16) as i16 })
+            let word = packed.get(i.wrapping_sub(1) / 2).copied().unwrap_or(0);
+            let v = if i == 0 {
+                0
+            } else if i % 2 == 1 {
+                word as i16
+            } else {
+                (word >> 16) as i16
+            };
+            i32::from(v)
         });
         for (o, value) in out_row.iter_mut().enumerate() {
+            let q = |i: usize| i32::from(m.weight.get(i).and_then(|row| row.get(o)).copied().unwrap_or(0));
             let mut acc = 0i32;
-            for (i, &v) in values.iter().enumerate() {
-                let q = m.weight.get(i).and_then(|row| row.get(o)).copied().unwrap_or(0);
-                acc = acc.wrapping_add(v.wrapping_mul(i32::from(q)));
+            for (i, &v) in values.iter().enumerate().skip(1) {
+                acc = acc.wrapping_add(v.wrapping_mul(q(i)));
             }
             let scale = bf16_to_f32(m.scales.get(o).copied().unwrap_or(0));
-            *value = (acc as f32 * scale) * pow2(k.wrapping_neg());
+            let dc = dc_weight(m, o);
+            *value = (acc as f32 * scale) * pow2(k.wrapping_neg()) + x.first().copied().unwrap_or(0.0) * dc;
         }
     }
 }
@@ -231,11 +259,12 @@ mod tests {
         *state >> 8
     }
 
-    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50]) {
+    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50], [i8; 50]) {
         let mut s = seed;
         let weight = core::array::from_fn(|_| core::array::from_fn(|_| (lcg(&mut s) % 255) as i8));
         let scales = core::array::from_fn(|_| 0x3A00 + (lcg(&mut s) % 512) as u16);
-        (weight, scales)
+        let fine = core::array::from_fn(|_| (lcg(&mut s) % 255) as i8);
+        (weight, scales, fine)
     }
 
     fn activations(seed: u32) -> [[f32; 50]; 27] {
@@ -260,8 +289,8 @@ mod tests {
     #[test]
     fn every_tiling_equals_the_reference() {
         for seed in 1..6 {
-            let (weight, scales) = layer(seed);
-            let m = Int8Matrix { weight: &weight, scales: &scales };
+            let (weight, scales, fine) = layer(seed);
+            let m = Int8Temporal { weight: &weight, scales: &scales, dc_fine: &fine };
             let a = activations(seed * 7);
             let mut want = [[0.0f32; 50]; 27];
             reference(m, &a, &mut want);
@@ -277,25 +306,27 @@ mod tests {
     }
 
     /// The result is within the quantization error of the f32 product with the dequantized
-    /// weights: activations keep 15 bits of each row's largest value.
+    /// weights (the DC row refined): the DC term is exact f32, the motion coefficients keep 15
+    /// bits of each row's largest motion coefficient.
     #[test]
     fn matches_the_dequantized_f32_product() {
-        let (weight, scales) = layer(3);
-        let m = Int8Matrix { weight: &weight, scales: &scales };
+        let (weight, scales, fine) = layer(3);
+        let m = Int8Temporal { weight: &weight, scales: &scales, dc_fine: &fine };
         let a = activations(11);
         let mut got = [[0.0f32; 50]; 27];
         temporal(m, &a, &mut got);
         for f in 0..27 {
-            let row_max = a[f].iter().map(|v| v.abs()).fold(0.0, f32::max);
+            let row_max = a[f].iter().skip(1).map(|v| v.abs()).fold(0.0, f32::max);
             for o in 0..50 {
-                let mut exact = 0.0f64;
+                let scale = f64::from(bf16_to_f32(scales[o]));
+                let mut exact = f64::from(a[f][0]) * (f64::from(weight[0][o]) + f64::from(fine[o]) / 256.0) * scale;
                 let mut bound = 0.0f64;
-                for i in 0..50 {
-                    let w = f64::from(weight[i][o]) * f64::from(bf16_to_f32(scales[o]));
+                for i in 1..50 {
+                    let w = f64::from(weight[i][o]) * scale;
                     exact += f64::from(a[f][i]) * w;
                     bound += w.abs();
                 }
-                // half a step of 2^-k per activation, k from the row's largest |y|
+                // half a step of 2^-k per motion coefficient, k from the row's largest one
                 let step = f64::from(row_max) / 16_384.0;
                 let tolerance = bound * step / 2.0 + exact.abs() * 1e-6 + 1e-30;
                 assert!((f64::from(got[f][o]) - exact).abs() <= tolerance, "{f},{o}: {} vs {exact}", got[f][o]);

@@ -12,12 +12,15 @@
 use crate::dims::{BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES};
 use crate::element::Element;
 use crate::linear::{Linear, Matrix};
+use crate::qmatmul;
 
 /// One residual block: `z + LN(temporal(z))`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Block<E: Element> {
     /// Temporal Linear 50→50 over the DCT coefficients of each feature.
     pub temporal: Matrix<E, FRAMES_IN, FRAMES_IN>,
+    /// Refinement of the temporal layer's DC row (int8 storage, see [`crate::element`]).
+    pub dc_fine: E::DcFine,
     /// LayerNorm gain per feature.
     pub alpha: [f32; FEATURES],
     /// LayerNorm offset per feature.
@@ -92,7 +95,18 @@ pub struct ClassifierWeights<E: Element> {
 impl<E: Element> Block<E> {
     /// A block with zero temporal weights and the LayerNorm identity (`alpha = 1`, `beta = 0`).
     pub fn zeroed() -> Self {
-        Self { temporal: Matrix::zeroed(), alpha: [1.0; FEATURES], beta: [0.0; FEATURES] }
+        Self { temporal: Matrix::zeroed(), dc_fine: E::unit_dc_fine(), alpha: [1.0; FEATURES], beta: [0.0; FEATURES] }
+    }
+
+    /// The temporal layer, `[R][50] → [R][50]`: the f32 kernel for f32 weights, the integer
+    /// kernel ([`qmatmul::temporal`]: int16 activations, exact i32 sums) for int8 weights.
+    #[inline]
+    pub fn apply_temporal<const R: usize>(&self, input: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
+        let Matrix { weight, scales } = &self.temporal;
+        match E::as_int8_temporal(weight, scales, &self.dc_fine) {
+            Some(int8) => qmatmul::temporal(int8, input, out),
+            None => self.temporal.apply(input, out),
+        }
     }
 }
 

@@ -226,7 +226,7 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     let z: [[f32; FRAMES_IN]; FEATURES] = core::array::from_fn(|f| core::array::from_fn(|k| window.frames()[k][f]));
     let block = &PREDICTOR.backbone.blocks[0];
     let mut u = [[0.0f32; FRAMES_IN]; FEATURES];
-    measure::counted(|| block.temporal.apply_temporal(black_box(&z), &mut u));
+    measure::counted(|| block.apply_temporal(black_box(&z), &mut u));
     let mut z = z;
     measure::counted(|| intentmotion::norm::add_layer_norm(black_box(&mut z), &u, &block.alpha, &block.beta));
 }
