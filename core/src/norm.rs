@@ -12,9 +12,9 @@ pub const LN_EPS: f32 = 1e-5;
 /// The correctly rounded IEEE 754 square root: `f32::sqrt` (one `vsqrtss`) when `std` is linked,
 /// [`correctly_rounded_sqrt`] otherwise (software on the Cortex-M4F: `vsqrt.f32` needs `unsafe`
 /// inline assembly). Being exact, the two agree bit for bit (tested), so this choice cannot break
-/// host/MCU identity. On x86 the hardware instruction also matters for speed: a software root
-/// inside the AVX-vectorised LayerNorm made it 26× slower (libm's legacy-SSE `sqrtss` paid an
-/// AVX→SSE transition per call: 6.4 µs instead of 0.24 µs per block, measured).
+/// host/MCU identity. On x86 the hardware instruction also matters for speed: libm's software
+/// root uses legacy-SSE `sqrtss`, which pays an AVX→SSE transition per call inside the
+/// AVX-vectorised LayerNorm.
 #[inline(always)]
 pub fn sqrt(x: f32) -> f32 {
     #[cfg(feature = "std")]
@@ -28,8 +28,8 @@ pub fn sqrt(x: f32) -> f32 {
 }
 
 /// `√x` rounded to nearest, exactly as IEEE 754 `squareRoot` (so equal to `f32::sqrt` on every
-/// input: tested exhaustively on the normal floats). Inlined into the LayerNorm it saves 32 k
-/// instructions per Cortex-M4F forward against `libm::sqrtf` (2,400 roots, measured).
+/// input: tested exhaustively on the normal floats), and cheaper than `libm::sqrtf` on the
+/// Cortex-M4F (no special cases on the LayerNorm's path, inlined).
 ///
 /// 1. An estimate `root`: the exponent-halving bit trick (≤ 3.5 % off), then three Heron steps
 ///    `root ← (root + x/root)/2` in f32 (≈ 6e-4, 2e-7, then within f32 rounding).
@@ -87,12 +87,10 @@ pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_I
 /// [`NORM_COLUMNS`] columns.
 const NORM_ROWS: usize = 3;
 
-/// Columns normalised together (see [`NORM_ROWS`]). Per Cortex-M4F predictor forward, measured
-/// as rows × columns (after the folded DCT, before the square root): 9 × 1 (the earlier layout)
-/// 6,018,410 instructions, 9 × 2 5,993,306, 9 × 10 5,997,002, 3 × 2 6,000,602, 3 × 5 5,986,730,
-/// **3 × 10 5,971,658**, 3 × 25 6,135,770, 1 × 10 6,095,594. A 3 × 10 tile's 30 values lie within `vldr`'s ±1020-byte offsets of one
-/// address, where 9 rows (1,600 bytes) need extra address registers. On hosts a row's 50
-/// columns are vectorised: 112 µs per forward with 3 × 50, 155 µs with 3 × 10 (one bench run).
+/// Columns normalised together (see [`NORM_ROWS`]): 10 on the Cortex-M4F, where a 3 × 10 tile's
+/// 30 values lie within `vldr`'s ±1020-byte offsets of one address (9 rows, 1,600 bytes, need
+/// extra address registers); all 50 on hosts, where a row's columns are vectorised. The shapes
+/// measured against it are in the README's firmware section.
 const NORM_COLUMNS: usize = if cfg!(target_arch = "arm") { 10 } else { FRAMES_IN };
 
 /// `1 / 27`: statistics multiply by it instead of dividing (one `vmul` instead of a 14-cycle
@@ -107,8 +105,8 @@ const INV_FEATURES: f32 = 1.0 / FEATURES as f32;
 ///
 /// Shapes: `z`, `u` `[FEATURES][FRAMES_IN]` (feature-major), `alpha`, `beta` `[FEATURES]`.
 ///
-/// Never inlined: inlined into the block loop it costs 87 k more instructions per Cortex-M4F
-/// forward (measured), and the host calls it once per block.
+/// Never inlined: inlined into the block loop it runs slower on the Cortex-M4F (more register
+/// pressure in the block loop), and the host calls it once per block.
 #[inline(never)]
 pub fn add_layer_norm(
     z: &mut [[f32; FRAMES_IN]; FEATURES],

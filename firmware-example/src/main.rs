@@ -8,7 +8,8 @@
 //! status 0 only if nothing failed. `bench_start`/`bench_stop` bracket, in this order, for
 //! `count-cycles.sh` (and `count-insns.sh`): 0 one predictor forward, 1 one classifier forward,
 //! 2 one 25-frame pipeline command through the [`Session`] (line in, classifier, prediction, reply
-//! out), 3 one temporal layer and 4 one LayerNorm + residual add (block 0's).
+//! out), 3 one temporal layer, 4 one LayerNorm + residual add (block 0's), 5 a 25-frame command
+//! with a given intention (a pipeline command whose classifier verdict is reused).
 #![no_std]
 #![no_main]
 
@@ -229,6 +230,11 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     measure::counted(|| block.apply_temporal(black_box(&z), &mut u));
     let mut z = z;
     measure::counted(|| intentmotion::norm::add_layer_norm(black_box(&mut z), &u, &block.alpha, &block.beta));
+    // What a pipeline command costs when the classifier's verdict is reused (`with_classifier_every`).
+    let given = br#"{"cmd":"predict","frames":25,"intention":1}"#;
+    if measure::counted(|| session.handle_line(black_box(given), reply)).is_err() {
+        say!("FAIL the measured prediction reply did not fit its buffer");
+    }
 }
 
 /// A peak-stack figure, or a note that it filled the painted region.

@@ -1,7 +1,8 @@
 //! The [`Session`]: a frame stream, the models and the working memory that answer requests.
 
 use super::{ProtocolError, Query, ReplyTooLong, Request, Response, write_reply};
-use crate::dims::{FEATURES, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
+use crate::classifier::Classification;
+use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
 use crate::element::Element;
 use crate::predictor::RolloutScratch;
 use crate::stream::{FrameStream, StreamConfig, StreamError};
@@ -19,6 +20,10 @@ pub struct Session<'w, P: Element, C: Element> {
     scratch: RolloutScratch,
     /// `[25][27]`: the last prediction, borrowed by [`Response::Prediction`].
     prediction: [Frame; ROLLOUT_FRAMES],
+    /// Pipeline commands run the classifier at most once per this many frames.
+    classifier_every: u8,
+    /// The classifier's last verdict for a pipeline command, and the frames accepted since.
+    verdict: Option<(Classification, u8)>,
 }
 
 impl<'w, P: Element, C: Element> Session<'w, P, C> {
@@ -34,7 +39,19 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             stream: FrameStream::new(config),
             scratch: RolloutScratch::new(),
             prediction: [[0.0; FEATURES]; ROLLOUT_FRAMES],
+            classifier_every: 1,
+            verdict: None,
         }
+    }
+
+    /// Lets pipeline commands (`{"cmd":"predict"}` without an intention) reuse the classifier's
+    /// verdict for `k` frames: the classifier then runs at most once per `k` accepted frames (its
+    /// verdict changes slowly), and the other commands cost one predictor forward. `k = 0` counts
+    /// as 1, the default (every pipeline command classifies). `{"cmd":"classify"}` always runs it.
+    #[must_use]
+    pub const fn with_classifier_every(mut self, k: u8) -> Self {
+        self.classifier_every = if k == 0 { 1 } else { k };
+        self
     }
 
     /// The stream of frames received so far.
@@ -69,7 +86,13 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     pub fn execute(&mut self, request: Request) -> Result<Response<'_>, ProtocolError> {
         match request {
             Request::Frame { timestamp, joints, valid } => {
-                Ok(Response::Frame(self.stream.push(timestamp, &joints, valid)?))
+                let pushed = self.stream.push(timestamp, &joints, valid)?;
+                // A verdict ages with every accepted frame and is forgotten when the window empties.
+                self.verdict = self
+                    .verdict
+                    .filter(|_| self.stream.have() >= FRAMES_IN)
+                    .map(|(class, age)| (class, age.saturating_add(1)));
+                Ok(Response::Frame(pushed))
             }
             Request::Query(query) => {
                 // Borrowed from the `Result`: moving it out would put a second 5.4 KB copy on the stack.
@@ -79,40 +102,39 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
             Request::Reset => {
                 self.stream.reset();
+                self.verdict = None;
                 Ok(Response::Reset)
             }
         }
     }
 
     fn answer(&mut self, query: Query, window: &Window) -> Response<'_> {
-        let (predictor, classifier) = (self.predictor, self.classifier);
-        let Self { scratch, prediction, .. } = self;
+        let (predictor, classifier, every) = (self.predictor, self.classifier, self.classifier_every);
+        let Self { scratch, prediction, verdict, .. } = self;
         let (intention, rollout) = match query {
             Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
             Query::Predict { intention, rollout } => (intention, rollout),
         };
-        let intention = match (intention, rollout) {
-            (Some(intention), true) => {
-                *prediction = predictor.rollout(window, intention, scratch);
-                intention
+        // The pipeline: the classifier labels the observed window (or, with `classifier_every`
+        // above 1, its verdict of fewer frames ago is reused), then one prediction with that label. The
+        // paper's mode of 3 over the rollout steps (`ClassifierWeights::rollout_with`) scores
+        // lower on dhd-handover.
+        let intention = intention.unwrap_or_else(|| match *verdict {
+            Some((class, age)) if every > 1 && age < every => class.intention,
+            _ => {
+                let class = classifier.classify(window, &mut scratch.forward);
+                *verdict = Some((class, 0));
+                class.intention
             }
-            (None, true) => {
-                // The classifier on the observed window, then one 25-frame prediction (one forward
-                // for a one-shot predictor): each model runs once. The paper's mode of 3 over the
-                // rollout steps (`ClassifierWeights::rollout_with`) scores lower on dhd-handover.
-                let intention = classifier.classify(window, &mut scratch.forward).intention;
-                *prediction = predictor.rollout(window, intention, scratch);
-                intention
+        });
+        if rollout {
+            *prediction = predictor.rollout(window, intention, scratch);
+        } else {
+            let next = predictor.forward(window, intention, &mut scratch.forward);
+            for (dst, src) in prediction.iter_mut().zip(&next) {
+                *dst = *src;
             }
-            (given, false) => {
-                let intention = given.unwrap_or_else(|| classifier.classify(window, &mut scratch.forward).intention);
-                let next = predictor.forward(window, intention, &mut scratch.forward);
-                for (dst, src) in prediction.iter_mut().zip(&next) {
-                    *dst = *src;
-                }
-                intention
-            }
-        };
+        }
         let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
         Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention }
     }
@@ -267,6 +289,37 @@ mod tests {
         let text = reply(&mut session, r#"{"cmd":"classify"}"#);
         let expected = format!("{{\"intention\":1,\"logits\":[{:?},{:?}]}}\n", class.logits[0], class.logits[1]);
         assert_eq!(text, expected);
+    }
+
+    /// With `with_classifier_every(3)`, pipeline commands reuse the verdict while it is younger
+    /// than 3 accepted frames, and classify again after that; the predictions equal the
+    /// predictor's with the verdict's label, as without the setting.
+    #[test]
+    fn the_classifier_runs_once_per_k_frames() {
+        let models = models();
+        let (mut every1, mut every3) = (ready(&models), ready(&models).with_classifier_every(3));
+        let pipeline = r#"{"cmd":"predict","frames":25}"#;
+        let age = |s: &TestSession<'_>| s.verdict.map(|(_, age)| age);
+        assert_eq!(reply(&mut every3, pipeline), reply(&mut every1, pipeline));
+        assert_eq!(age(&every3), Some(0));
+        for k in 0..4u8 {
+            let line = frame_line(33 * (50 + u64::from(k)), &frame(50 + usize::from(k)));
+            reply(&mut every3, &line);
+            reply(&mut every1, &line);
+            assert_eq!(age(&every3), Some(if k == 3 { 1 } else { k + 1 }), "aged by the frame");
+            assert_eq!(reply(&mut every3, pipeline), reply(&mut every1, pipeline), "frame {k}");
+            // reused below 3 frames; the third frame's command classified again (age 0)
+            assert_eq!(
+                age(&every3),
+                Some(match k {
+                    2 => 0,
+                    3 => 1,
+                    _ => k + 1,
+                })
+            );
+        }
+        reply(&mut every3, r#"{"cmd":"reset"}"#);
+        assert_eq!(age(&every3), None, "a reset forgets the verdict");
     }
 
     #[test]
