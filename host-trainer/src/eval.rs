@@ -12,7 +12,8 @@
 use std::fmt;
 
 use intentmotion_core::{
-    ClassifierWeights, Element, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Window, WindowError,
+    ClassifierWeights, Element, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Scratch, Window,
+    WindowError,
 };
 
 use crate::data::{Trial, WindowSpec, Windows, windows};
@@ -46,11 +47,15 @@ pub struct EvalConfig {
     pub threads: usize,
     /// Windows per fold whose hand trajectories are kept for plots.
     pub keep_trajectories: usize,
+    /// The observed-window intention as a stream sees it with
+    /// `Session::with_classifier_every(k)`: the window ending at frame `t` gets the label of the
+    /// window ending at the last multiple of `k` frames into its trial (1: every window its own).
+    pub classifier_every: usize,
 }
 
 impl Default for EvalConfig {
     fn default() -> Self {
-        Self { hand: intentmotion_core::RIGHT_WRIST, stride: 1, threads: 2, keep_trajectories: 4 }
+        Self { hand: intentmotion_core::RIGHT_WRIST, stride: 1, threads: 2, keep_trajectories: 4, classifier_every: 1 }
     }
 }
 
@@ -101,6 +106,13 @@ pub enum EvalError {
     NoWindows,
     /// The hand joint is not one of the 9.
     BadHand(usize),
+    /// `classifier_every` above 1 with windows more than one frame apart.
+    CadenceNeedsStride1 {
+        /// The classifier's cadence.
+        every: usize,
+        /// Frames between windows.
+        stride: usize,
+    },
     /// A window is not a valid model input (a coordinate beyond ±20 m).
     BadWindow {
         /// The trial.
@@ -117,6 +129,9 @@ impl fmt::Display for EvalError {
         match self {
             Self::NoWindows => write!(f, "no evaluation windows: every trial is shorter than 75 frames"),
             Self::BadHand(j) => write!(f, "hand joint {j} is not one of the {JOINTS} joints"),
+            Self::CadenceNeedsStride1 { every, stride } => {
+                write!(f, "a classifier every {every} frames needs windows 1 frame apart (--stride 1), not {stride}")
+            }
             Self::BadWindow { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
         }
     }
@@ -158,6 +173,9 @@ pub fn evaluate<E: Element>(
     if cfg.hand >= JOINTS {
         return Err(EvalError::BadHand(cfg.hand));
     }
+    if cfg.classifier_every > 1 && cfg.stride != 1 {
+        return Err(EvalError::CadenceNeedsStride1 { every: cfg.classifier_every, stride: cfg.stride });
+    }
     let mut folds: Vec<usize> = trials.iter().map(|t| t.fold).collect();
     folds.sort_unstable();
     folds.dedup();
@@ -188,7 +206,7 @@ fn evaluate_windows<E: Element>(
             .iter()
             .map(|range| {
                 let range = range.clone();
-                scope.spawn(move || evaluate_range(trials, w, range, models, cfg.hand))
+                scope.spawn(move || evaluate_range(trials, w, range, models, cfg))
             })
             .collect();
         handles.into_iter().map(|h| h.join().unwrap_or_else(|payload| std::panic::resume_unwind(payload))).collect()
@@ -236,10 +254,13 @@ fn evaluate_range<E: Element>(
     w: &Windows,
     range: std::ops::Range<usize>,
     models: Models<'_, E>,
-    hand: usize,
+    cfg: &EvalConfig,
 ) -> Result<Sums, EvalError> {
+    let hand = cfg.hand;
+    let every = cfg.classifier_every.max(1);
     let mut sums = Sums::default();
     let mut scratch = Box::new(RolloutScratch::new());
+    let mut forward = Box::new(Scratch::new());
     for i in range {
         let (input, truth) = (w.input(i), w.target(i));
         let label = w.intentions()[i];
@@ -261,7 +282,13 @@ fn evaluate_range<E: Element>(
                 }
                 None => c.self_rollout(&win, &mut scratch),
             };
-            let [observed, ..] = labelled.steps;
+            let [mut observed, ..] = labelled.steps;
+            // With a cadence, the label of the window `start % every` frames earlier, in the
+            // same trial (windows of a trial are consecutive, one frame apart).
+            let held = w.starts()[i] % every;
+            if held > 0 {
+                observed = c.classify(&window(trials, w, i - held)?, &mut forward);
+            }
             sums.observed_confusion.add(usize::from(label), observed.intention.label());
             sums.rollout_confusion.add(usize::from(label), labelled.intention.label());
         }
@@ -294,4 +321,53 @@ fn trajectory<E: Element>(
         truth: hand_path(truth, hand),
         predicted: hand_path(&predicted, hand),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::synthetic::{SyntheticConfig, generate};
+
+    /// With a cadence longer than the trial, each window is scored with the label of the trial's
+    /// first window; with 1, with its own (the default).
+    #[test]
+    fn a_classifier_cadence_holds_the_label_of_the_last_classified_window() {
+        // One short trial: 12 windows (a debug-build forward is slow).
+        let mut trials = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() }).trials;
+        for t in &mut trials {
+            t.frames.truncate(86);
+            t.end_effector.truncate(86);
+            t.intention.truncate(86);
+        }
+        let mut classifier = crate::init::classifier(5);
+        // siMLPe's initial fc_out is near zero, which makes every window's logits the same.
+        for (i, row) in classifier.backbone.fc_out.matrix.weight.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let w = windows(&trials, WindowSpec::EVAL);
+        let mut scratch = Box::new(Scratch::new());
+        let margin = |c: &ClassifierWeights<f32>, i: usize, s: &mut Scratch| {
+            let logits = c.classify(&window(&trials, &w, i).unwrap(), s).logits;
+            logits[1] - logits[0]
+        };
+        // Centre the decision on the trial's windows, so that the label changes within it.
+        let mut margins: Vec<f32> = (0..w.len()).map(|i| margin(&classifier, i, &mut scratch)).collect();
+        margins.sort_by(f32::total_cmp);
+        classifier.head.logits.bias[1] -= margins[margins.len() / 2];
+        let (mut held, mut own) = ([[0usize; 2]; 2], [[0usize; 2]; 2]);
+        let first = classifier.classify(&window(&trials, &w, 0).unwrap(), &mut scratch).intention.label();
+        for i in 0..w.len() {
+            let label = usize::from(w.intentions()[i]);
+            own[label][classifier.classify(&window(&trials, &w, i).unwrap(), &mut scratch).intention.label()] += 1;
+            held[label][first] += 1;
+        }
+        assert_ne!(own, held, "the label must change within the trial");
+        let models = Models::<f32> { predictor: None, classifier: Some(&*classifier) };
+        let score = |every: usize| {
+            let cfg = EvalConfig { classifier_every: every, keep_trajectories: 0, ..EvalConfig::default() };
+            evaluate(&trials, models, &cfg).unwrap()[0].intention.as_ref().unwrap().confusion
+        };
+        assert_eq!(score(1), own);
+        assert_eq!(score(1_000), held);
+    }
 }

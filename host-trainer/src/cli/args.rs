@@ -62,6 +62,11 @@ pub struct EvalArgs {
     /// quantizes them for the firmware.
     #[arg(long)]
     pub int8: bool,
+    /// Score the observed-window intention as a stream classifying every K-th frame sees it
+    /// (`Session::with_classifier_every`): each window gets the label of the window ending at the
+    /// last multiple of K frames into its trial. Needs --stride 1.
+    #[arg(long, default_value_t = 1)]
+    pub classifier_every: usize,
 }
 
 /// Layout of `--data`.

@@ -29,7 +29,13 @@ pub fn run(args: &Args) -> CliResult {
     eprintln!("{line}");
     let predictor = eval.weights.as_deref().map(load_predictor).transpose()?;
     let classifier = eval.classifier.as_deref().map(load_classifier).transpose()?;
-    let cfg = EvalConfig { hand: eval.hand, stride: eval.stride, threads: eval.threads, ..EvalConfig::default() };
+    let cfg = EvalConfig {
+        hand: eval.hand,
+        stride: eval.stride,
+        threads: eval.threads,
+        classifier_every: eval.classifier_every,
+        ..EvalConfig::default()
+    };
     let folds = if eval.int8 {
         let predictor = predictor.as_deref().map(|p| Box::new(p.quantize()));
         let classifier = classifier.as_deref().map(|c| Box::new(c.quantize()));
