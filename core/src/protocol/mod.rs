@@ -13,7 +13,7 @@
 //! | `{"t":1234,"joints":[x0,y0,z0,…,x8,y8,z8],"valid":511}` | one tracker frame: `t` ms (u64, strictly increasing), 27 numbers in metres (`3 * joint + axis`, joints as in [`JOINT_NAMES`](crate::JOINT_NAMES)), `valid` optional bit mask of tracked joints (default 511 = all) | `{"ok":"frame","have":37,"valid":511}`: usable frames (50 = ready) and the joints accepted as observed |
 //! | `{"cmd":"predict","intention":0}` | next 10 frames for intention 0 (collaborative) or 1 | `{"prediction":[[27 numbers] × 10],"intention":0}` |
 //! | `{"cmd":"predict","intention":1,"frames":25}` | 25 frames (`frames`: 10 or 25, default 10): one forward of a one-shot predictor, a 3-step rollout of a 10-frame one | `{"prediction":[[…] × 25],"intention":1}` |
-//! | `{"cmd":"predict"}` (optionally `"frames":25`) | the pipeline: the classifier labels the observed window, the predictor predicts with that label (each model runs once) | `{"prediction":[…],"intention":1}` |
+//! | `{"cmd":"predict"}` (optionally `"frames":25`) | the pipeline: the classifier labels the observed window, the predictor predicts with that label (each model runs once; with [`Session::with_classifier_every`] the verdict is reused for up to k frames) | `{"prediction":[…],"intention":1}` |
 //! | `{"cmd":"classify"}` | intention of the current window | `{"intention":1,"logits":[-0.3,1.2]}` |
 //! | `{"cmd":"reset"}` | forget all frames | `{"ok":"reset"}` |
 //! | anything rejected | | `{"error":"out_of_order","detail":"timestamp 1200 ms is not after the last one, 1234 ms"}` |
