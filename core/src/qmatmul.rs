@@ -24,13 +24,13 @@
 //! the last pair's `hi` is 0): activations `[27][25]` words per row, weights `[50][25]` words per
 //! output. One 32-bit load then feeds two
 //! multiply-adds, which LLVM emits as `smlabb` (low × low) and `smlatt` (high × high), one cycle
-//! each, from the plain Rust of [`dual_mac`]. The register tile is 3 rows × 2 outputs on the
+//! each, from the plain Rust of `dual_mac`. The register tile is 3 rows × 2 outputs on the
 //! Cortex-M4F: 6 accumulators, 3 + 2 operands and the two base pointers fit its 13 free core
 //! registers, so each pair of inputs costs 5 loads and 12 single-cycle multiply-adds.
 //!
 //! The sums are exact integers, so the tiling and the order of the sum change no bit: host and
 //! microcontroller agree without any care for summation order; steps 1 and 4 are single f32
-//! operations, identical on both. [`reference`] computes the same outputs with a plain triple
+//! operations, identical on both. [`reference()`] computes the same outputs with a plain triple
 //! loop over unpacked i16 values; tests compare it with the tiled kernel bit for bit.
 
 use crate::dims::FRAMES_IN;
@@ -219,7 +219,7 @@ fn pair<const TR: usize, const TC: usize, const P: usize>(
     }
 }
 
-/// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal`] must equal
+/// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal()`] must equal
 /// bit for bit (tests).
 pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
     for (x, out_row) in a.iter().zip(out.iter_mut()) {
