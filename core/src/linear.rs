@@ -11,24 +11,12 @@ use crate::element::Element;
 
 /// Output rows computed together (register blocking over rows: each weight load is reused this
 /// often): 5 on the Cortex-M4F, 9 on hosts (27 = 3 × 9 rows in the temporal layers).
-pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") {
-    5
-} else if cfg!(target_feature = "avx512f") {
-    9
-} else {
-    9 /*AVX2R*/
-};
+pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 9 };
 /// Output columns computed together. On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators,
 /// 5 weights and 1 activation in the 32 single-precision registers: 10 loads + 25 `vmla` per
 /// 25 multiply-adds (measured with the other tilings 4×5, 3×5, 3×6, 3×7, 4×6: this one executes
 /// the fewest instructions). On hosts 16 columns are one 512-bit (or two 256-bit) vector.
-pub const TILE_COLS: usize = if cfg!(target_arch = "arm") {
-    5
-} else if cfg!(target_feature = "avx512f") {
-    16
-} else {
-    8 /*AVX2C*/
-};
+pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 16 };
 
 /// Inputs per iteration of a tile's loop (after its first two): the loop body is unrolled this
 /// often, so its counter and pointer updates are paid once per `INPUT_STEPS` inputs. Per
