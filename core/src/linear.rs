@@ -13,26 +13,20 @@ use crate::element::Element;
 /// often): 5 on the Cortex-M4F, 9 on hosts (27 = 3 × 9 rows in the temporal layers).
 pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 9 };
 /// Output columns computed together. On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators,
-/// 5 weights and 1 activation in the 32 single-precision registers: 10 loads + 25 `vmla` per
-/// 25 multiply-adds (measured with the other tilings 4×5, 3×5, 3×6, 3×7, 4×6: this one executes
-/// the fewest instructions). On hosts 16 columns are one 512-bit (or two 256-bit) vector.
+/// 5 weights and 1 activation in the 32 single-precision registers, 10 loads per 25
+/// multiply-adds. On hosts 16 columns are one 512-bit (or two 256-bit) vector. The shapes it was
+/// chosen against are in the README's firmware and host-speed sections.
 pub const TILE_COLS: usize = if cfg!(target_arch = "arm") { 5 } else { 16 };
 
 /// Inputs per iteration of a tile's loop (after its first two): the loop body is unrolled this
-/// often, so its counter and pointer updates are paid once per `INPUT_STEPS` inputs. Per
-/// Cortex-M4F predictor forward, measured against LLVM's own unrolling by 2 (6,177,428
-/// instructions): 2 → 6,167,989, 3 → 6,083,555, **4 → 6,065,186**, 5 → 6,771,074 (48 is not a
-/// multiple), 6 → 6,357,932, 8 → 6,297,134, 12 → 6,223,604, 16 → 6,205,144 (the longer bodies
-/// need more address registers and spill). With 4 the temporal layers' loop is 40 loads +
-/// 100 `vmla` + 5 loop instructions per 100 multiply-adds. On x86 hosts 4 costs about 1.3×
-/// (149 against 112 µs per forward in one bench run), so hosts keep 1.
+/// often, so its counter and pointer updates are paid once per `INPUT_STEPS` inputs. 4 on the
+/// Cortex-M4F (48 of the temporal layers' 50 inputs are 12 whole steps; longer bodies need more
+/// address registers and spill); 1 on hosts, which vectorise across outputs instead.
 const INPUT_STEPS: usize = if cfg!(target_arch = "arm") { 4 } else { 1 };
 
 /// Columns of a tile of `rows` leftover rows (the 2 rows left of 27 by 5-row tiles, the single
 /// row of the classifier head). On the Cortex-M4F: about 20 accumulators, so that each weight
-/// load serves every row (2 × 10, 1 × 20; 2 × 12 spills registers). Measured per predictor
-/// forward against 2 × 5: 2 × 6 −9 k, 2 × 8 −20 k, 2 × 10 −25 k, 2 × 12 +220 k instructions; 1 × 20
-/// saves 7 k in the classifier head. On hosts [`TILE_COLS`].
+/// load serves every row (2 × 10, 1 × 20; 2 × 12 spills registers). On hosts [`TILE_COLS`].
 const fn leftover_cols(rows: usize) -> usize {
     if cfg!(target_arch = "arm") {
         let cols = 20usize.saturating_div(rows);
