@@ -146,8 +146,8 @@ fn cols_in_tile<
 /// The sum starts from the `i = 0` product itself (`0.0 + p` differs from `p` only in turning a
 /// `-0.0` into `+0.0`), which saves initialising the accumulators. `i = 1` is taken before the
 /// loop too, so that the 48 inputs left of the temporal layers' 50 are 12 whole steps of
-/// [`INPUT_STEPS`] (taking only `i = 0` first and one leftover input last is 20 k instructions
-/// more per Cortex-M4F forward, measured). Every input is still added in order of `i`.
+/// [`INPUT_STEPS`] (rather than one leftover input at the end). Every input is still added in
+/// order of `i`.
 #[inline(always)]
 fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usize, const STEPS: usize>(
     a: &[[f32; I]; T],
@@ -162,7 +162,7 @@ fn tile<E: Element, const T: usize, const I: usize, const O: usize, const C: usi
         accumulate::<E, T, I, O, C, true>(&mut acc, a, i, b_row, c0);
     }
     for (i, b_row) in rows {
-        // the second input (`for`, not `if let`: 2.7 k fewer Cortex-M4F instructions, measured)
+        // the second input (`for`, not `if let`: LLVM emits less code for it on the Cortex-M4F)
         accumulate::<E, T, I, O, C, false>(&mut acc, a, i, b_row, c0);
     }
     let (steps, leftover) = rest.as_chunks::<STEPS>();
