@@ -10,8 +10,17 @@
 use crate::element::Element;
 
 /// Output rows computed together (register blocking over rows: each weight load is reused this
-/// often): 5 on the Cortex-M4F, 9 on hosts (27 = 3 × 9 rows in the temporal layers).
-pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 5 } else { 9 };
+/// often): 5 on the Cortex-M4F. On hosts, as many rows as keep a tile's accumulators in
+/// registers: 9 with AVX-512 (9 of its 32 zmm registers; 27 = 3 × 9 rows in the temporal
+/// layers), 6 otherwise (AVX2's 16 ymm registers hold 6 × 2 accumulators, the 2 weight vectors,
+/// the broadcast activation and a product; 9 rows would need 18 accumulators and spill).
+pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") {
+    5
+} else if cfg!(target_feature = "avx512f") {
+    9
+} else {
+    6
+};
 /// Output columns computed together. On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators,
 /// 5 weights and 1 activation in the 32 single-precision registers, 10 loads per 25
 /// multiply-adds. On hosts 16 columns are one 512-bit (or two 256-bit) vector. The shapes it was
@@ -268,8 +277,8 @@ mod tests {
         assert_eq!(out, [[1.0, 2.0, 0.0], [3.0, 4.0, 2.0], [-1.0, 0.5, -2.5]]);
     }
 
-    /// The host tiling, the Cortex-M4F tiling and an untiled reference agree bit for bit on
-    /// every shape the model uses.
+    /// The host tilings (AVX-512 and other), the Cortex-M4F tiling and an untiled reference
+    /// agree bit for bit on every shape the model uses.
     #[test]
     fn all_tilings_are_bit_identical() {
         fn check<const R: usize, const I: usize, const O: usize>() {
@@ -288,13 +297,16 @@ mod tests {
                 }
             }
             let bits = |m: &[[f32; O]; R]| m.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
-            let mut host = [[0.0; O]; R];
-            matmul_tiled::<f32, R, I, O, 9, 16, 1>(&a, &b, &mut host);
+            let mut avx512 = [[0.0; O]; R];
+            matmul_tiled::<f32, R, I, O, 9, 16, 1>(&a, &b, &mut avx512);
+            let mut avx2 = [[0.0; O]; R];
+            matmul_tiled::<f32, R, I, O, 6, 16, 1>(&a, &b, &mut avx2);
             let mut mcu = [[0.0; O]; R];
             matmul_tiled::<f32, R, I, O, 5, 5, 4>(&a, &b, &mut mcu);
             let mut odd = [[0.0; O]; R];
             matmul_tiled::<f32, R, I, O, 3, 7, 3>(&a, &b, &mut odd);
-            assert_eq!(bits(&host), bits(&reference), "host tiling {R}x{I}x{O}");
+            assert_eq!(bits(&avx512), bits(&reference), "AVX-512 host tiling {R}x{I}x{O}");
+            assert_eq!(bits(&avx2), bits(&reference), "AVX2 host tiling {R}x{I}x{O}");
             assert_eq!(bits(&mcu), bits(&reference), "MCU tiling {R}x{I}x{O}");
             assert_eq!(bits(&odd), bits(&reference), "3x7 tiling, 3 steps {R}x{I}x{O}");
         }

@@ -3,15 +3,18 @@
 //! (candle) of the same model on the same weights, in one run so the ratio is measured side by side.
 //!
 //! Run with `RAYON_NUM_THREADS=1 cargo bench -p intentmotion-trainer --bench forward` so that
-//! candle, like `core`, uses one thread. Weights: the authors' checkpoints from
-//! `$INTENTMOTION_SHARED/checkpoints` when present (default `../shared`), else the seeded
-//! initialisation (the timing does not depend on the values).
+//! candle, like `core`, uses one thread. The build uses the build machine's vector width (see
+//! `.cargo/config.toml`); `RUSTFLAGS="-C target-cpu=x86-64-v3"` (with its own `CARGO_TARGET_DIR`)
+//! builds the AVX2 code on any x86-64 machine. The summary names the host tile `core` was built
+//! with. Weights: the authors' checkpoints from `$INTENTMOTION_SHARED/checkpoints` when present
+//! (default `../shared`), else the seeded initialisation (the timing does not depend on the values).
 
 use std::hint::black_box;
 use std::path::PathBuf;
 
 use candle_core::{Device, Tensor};
 use criterion::{Criterion, criterion_group};
+use intentmotion_core::linear::{TILE_COLS, TILE_ROWS};
 use intentmotion_core::protocol::{REPLY_CAPACITY, Session};
 use intentmotion_core::stream::StreamConfig;
 use intentmotion_core::{FEATURES, FRAMES_IN, Intention, RolloutScratch, Scratch, Window};
@@ -83,29 +86,57 @@ fn bench(c: &mut Criterion) {
 
 criterion_group!(benches, bench);
 
-/// Criterion's median estimate of benchmark `id`, in µs, if it was written after `since`.
-fn median_us(id: &str, since: std::time::SystemTime) -> Option<f64> {
+/// Criterion's file `name` of benchmark `id`, if it was written after `since`.
+fn criterion_json(id: &str, name: &str, since: std::time::SystemTime) -> Option<serde_json::Value> {
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../target")), PathBuf::from);
-    let path = target.join("criterion").join(id).join("new/estimates.json");
+    let path = target.join("criterion").join(id).join("new").join(name);
     if std::fs::metadata(&path).and_then(|m| m.modified()).ok()? < since {
         return None;
     }
-    let text = std::fs::read_to_string(path).ok()?;
-    let estimates: serde_json::Value = serde_json::from_str(&text).ok()?;
-    Some(estimates.pointer("/median/point_estimate")?.as_f64()? / 1e3)
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
+
+/// Criterion's median estimate of benchmark `id`, in µs, if it was measured after `since`.
+fn median_us(id: &str, since: std::time::SystemTime) -> Option<f64> {
+    Some(criterion_json(id, "estimates.json", since)?.pointer("/median/point_estimate")?.as_f64()? / 1e3)
+}
+
+/// The time per iteration of benchmark `id`'s fastest sample, in µs, if it was measured after
+/// `since`: other processes only ever add time, so on a shared machine this is the steadier figure.
+fn fastest_us(id: &str, since: std::time::SystemTime) -> Option<f64> {
+    let samples = criterion_json(id, "sample.json", since)?;
+    let (iters, times) = (samples.get("iters")?.as_array()?, samples.get("times")?.as_array()?);
+    let per_iter = iters.iter().zip(times).filter_map(|(n, t)| Some(t.as_f64()? / n.as_f64()?));
+    per_iter.reduce(f64::min).map(|ns| ns / 1e3)
+}
+
+/// The vector width `core` was compiled for, which chooses its host tile.
+const VECTORS: &str = if cfg!(target_feature = "avx512f") {
+    "AVX-512"
+} else if cfg!(target_feature = "avx2") {
+    "AVX2"
+} else {
+    "no AVX2"
+};
 
 fn main() {
     let started = std::time::SystemTime::now();
     benches();
     Criterion::default().configure_from_args().final_summary();
-    // The ratio of the medians measured side by side above (absent if either was filtered out).
-    let medians = (median_us("core predictor forward", started), median_us("candle predictor forward (peer)", started));
-    if let (Some(core), Some(peer)) = medians {
-        println!(
-            "predictor forward medians: core {core:.1} µs, candle {peer:.1} µs: core is {:.2}× faster",
-            peer / core
-        );
+    // The ratios measured side by side above (absent if either was filtered out).
+    let (core, peer) = ("core predictor forward", "candle predictor forward (peer)");
+    let estimates = [
+        ("medians", median_us(core, started), median_us(peer, started)),
+        ("fastest samples", fastest_us(core, started), fastest_us(peer, started)),
+    ];
+    let build = format!("{VECTORS}, host tile {TILE_ROWS} × {TILE_COLS}");
+    for (what, core, peer) in estimates {
+        if let (Some(core), Some(peer)) = (core, peer) {
+            println!(
+                "predictor forward {what}: core {core:.1} µs, candle {peer:.1} µs: core is {:.2}× faster ({build})",
+                peer / core
+            );
+        }
     }
 }
