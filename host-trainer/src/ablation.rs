@@ -16,6 +16,12 @@
 //! In the paper, "siMLPe" is the model pretrained on Human3.6M and "+ fine-tune" the same model
 //! trained further on the handover data; without such a checkpoint the first row is siMLPe's
 //! recipe trained on the handover data alone.
+//!
+//! **Runs.** A study is every row × every seed ([`runs`]); each [`Run`] is independent
+//! ([`run_one`]), so [`run_parallel`] runs `jobs` of them at once on this machine and a scheduler
+//! can run them anywhere (the CLI prints one command line per run). Each run's outcome is a
+//! small report file, and the table is built from the reports ([`Spread`], [`claims`]), so
+//! results merge by reading them, whoever produced them.
 
 use intentmotion_core::PredictorWeights;
 
@@ -35,6 +41,14 @@ pub struct Row {
     pub losses: LossConfig,
     /// Whether the row is trained at all (the "siMLPe" row with a pretrained model is not).
     pub train: bool,
+}
+
+impl Row {
+    /// The row's name as a file-name and command-line word: `simlpe`, `finetune`, `intention`,
+    /// `lc`, `lvr`, `lrer`.
+    pub fn slug(&self) -> String {
+        self.name.chars().filter(char::is_ascii_alphanumeric).collect::<String>().to_lowercase()
+    }
 }
 
 /// The rows, given whether a pretrained siMLPe model is available.
@@ -108,28 +122,189 @@ pub struct Setup<'a> {
     pub quiet: bool,
 }
 
-/// Trains and evaluates every row; `progress` is told each row before it starts.
+/// One training run of the study: a row's recipe with one seed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Run {
+    /// The recipe.
+    pub row: Row,
+    /// The seed of the initial weights and the batch order.
+    pub seed: u64,
+}
+
+impl Run {
+    /// The run's file stem: `<row slug>-s<seed>`.
+    pub fn stem(&self) -> String {
+        format!("{}-s{}", self.row.slug(), self.seed)
+    }
+}
+
+/// Every row × every seed, row-major (a row's seeds together).
+pub fn runs(rows: &[Row], seeds: &[u64]) -> Vec<Run> {
+    rows.iter().flat_map(|&row| seeds.iter().map(move |&seed| Run { row, seed })).collect()
+}
+
+/// Trains (unless the row is the pretrained model as it is) and evaluates one run.
 ///
 /// # Errors
-/// The first row that fails.
-pub fn run(setup: &Setup<'_>, mut progress: impl FnMut(&Row)) -> Result<Vec<RowResult>, AblationError> {
+/// Training or evaluation failed.
+pub fn run_one(setup: &Setup<'_>, run: Run) -> Result<RowResult, AblationError> {
     let Setup { train, test, pretrained, cfg, stride, eval, quiet } = *setup;
-    let mut results = Vec::new();
-    for row in rows(pretrained.is_some(), cfg.losses.hand) {
-        progress(&row);
-        let (weights, history) = match (row.train, pretrained) {
-            (false, Some(p)) => (Box::new(p.clone()), History::default()),
-            _ => {
-                let row_cfg = TrainConfig { losses: row.losses, ..*cfg };
-                let t =
-                    train_predictor(train, stride, row.conditioned, pretrained, &row_cfg, BatchOrder::Seeded, quiet)
-                        .map_err(|e| AblationError::Train(row.name, e))?;
-                (t.weights, t.history)
+    let Run { row, seed } = run;
+    let (weights, history) = match (row.train, pretrained) {
+        (false, Some(p)) => (Box::new(p.clone()), History::default()),
+        _ => {
+            let row_cfg = TrainConfig { losses: row.losses, seed, ..*cfg };
+            let t = train_predictor(train, stride, row.conditioned, pretrained, &row_cfg, BatchOrder::Seeded, quiet)
+                .map_err(|e| AblationError::Train(row.name, e))?;
+            (t.weights, t.history)
+        }
+    };
+    let models = Models { predictor: Some(&weights), classifier: None };
+    let folds = evaluate(test, models, eval).map_err(|e| AblationError::Eval(row.name, e))?;
+    Ok(RowResult { row, weights, history, folds })
+}
+
+/// The stack of each run's thread.
+const RUN_STACK: usize = 64 << 20;
+
+/// Runs `runs` with up to `jobs` of them at once (each one's training uses the trainer's threads
+/// as usual), handing every outcome to `done` as soon as it is finished, in completion order.
+pub fn run_parallel(
+    setup: &Setup<'_>,
+    runs: &[Run],
+    jobs: usize,
+    done: impl Fn(Run, Result<RowResult, AblationError>) + Sync,
+) {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let work = || {
+        while let Some(&run) = runs.get(next.fetch_add(1, std::sync::atomic::Ordering::Relaxed)) {
+            done(run, run_one(setup, run));
+        }
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, runs.len().max(1)) {
+            // Training builds the ~0.5 MB weight structs on the stack (unoptimised builds copy them
+            // too): a run gets the stack a main thread would have, not a spawned thread's 2 MB.
+            let worker = std::thread::Builder::new().stack_size(RUN_STACK).spawn_scoped(scope, work);
+            if worker.is_err() {
+                // No thread to be had: run in this one.
+                work();
             }
-        };
-        let models = Models { predictor: Some(&weights), classifier: None };
-        let folds = evaluate(test, models, eval).map_err(|e| AblationError::Eval(row.name, e))?;
-        results.push(RowResult { row, weights, history, folds });
+        }
+    });
+}
+
+/// Mean and sample standard deviation of one metric over a row's seeds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (n − 1 in the denominator); 0 for one seed.
+    pub std: f64,
+    /// Seeds.
+    pub n: usize,
+}
+
+impl Spread {
+    /// The spread of `values` (`None` if empty).
+    pub fn of(values: &[f64]) -> Option<Self> {
+        let n = values.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = values.iter().sum::<f64>() / n as f64;
+        let var = if n > 1 { values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
+        Some(Self { mean, std: var.sqrt(), n })
     }
-    Ok(results)
+}
+
+impl std::fmt::Display for Spread {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.n > 1 { write!(f, "{:.4} ± {:.4}", self.mean, self.std) } else { write!(f, "{:.4}", self.mean) }
+    }
+}
+
+/// Whether adding a row's ingredient lowered an error, judged against the spread over seeds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Lower by more than the larger of the two rows' standard deviations.
+    Holds,
+    /// Lower, but by no more than that spread (or one seed each: no spread to judge by).
+    WithinSpread,
+    /// Not lower.
+    DoesNotHold,
+}
+
+impl Verdict {
+    /// `after` against `before` (lower is better).
+    pub fn of(before: Spread, after: Spread) -> Self {
+        let gain = before.mean - after.mean;
+        if gain <= 0.0 {
+            Self::DoesNotHold
+        } else if before.n > 1 && after.n > 1 && gain > before.std.max(after.std) {
+            Self::Holds
+        } else {
+            Self::WithinSpread
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Holds => "holds",
+            Self::WithinSpread => "lower, within the spread",
+            Self::DoesNotHold => "does not hold",
+        })
+    }
+}
+
+/// The paper's claims, one per row after the first: "adding `row` lowers the body and the
+/// right-hand error of the row before it". `rows` are `(name, body, hand)` in table order; the
+/// result is `(claim, body verdict, hand verdict)`.
+pub fn claims(rows: &[(&str, Spread, Spread)]) -> Vec<(String, Verdict, Verdict)> {
+    rows.windows(2)
+        .filter_map(|pair| match pair {
+            [(before, body0, hand0), (after, body1, hand1)] => Some((
+                format!("{} lowers the error of {}", after.trim_start_matches("+ "), before),
+                Verdict::of(*body0, *body1),
+                Verdict::of(*hand0, *hand1),
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slugs_runs_and_spreads() {
+        let rows = rows(true, intentmotion_core::RIGHT_WRIST);
+        let slugs: Vec<String> = rows.iter().map(Row::slug).collect();
+        assert_eq!(slugs, ["simlpe", "finetune", "intention", "lc", "lvr", "lrer"]);
+        let runs = runs(&rows[..2], &[888, 1]);
+        assert_eq!(
+            runs.iter().map(Run::stem).collect::<Vec<_>>(),
+            ["simlpe-s888", "simlpe-s1", "finetune-s888", "finetune-s1"]
+        );
+        let s = Spread::of(&[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!((s.mean, s.std, s.n), (2.0, 1.0, 3));
+        assert_eq!(s.to_string(), "2.0000 ± 1.0000");
+        assert_eq!(Spread::of(&[0.5]).unwrap().to_string(), "0.5000");
+        assert!(Spread::of(&[]).is_none());
+    }
+
+    #[test]
+    fn verdicts_weigh_the_gain_against_the_spread() {
+        let s = |mean, std, n| Spread { mean, std, n };
+        assert_eq!(Verdict::of(s(0.05, 0.001, 3), s(0.045, 0.002, 3)), Verdict::Holds);
+        assert_eq!(Verdict::of(s(0.05, 0.004, 3), s(0.048, 0.002, 3)), Verdict::WithinSpread);
+        assert_eq!(Verdict::of(s(0.05, 0.0, 1), s(0.04, 0.0, 1)), Verdict::WithinSpread);
+        assert_eq!(Verdict::of(s(0.05, 0.001, 3), s(0.05, 0.001, 3)), Verdict::DoesNotHold);
+        let c =
+            claims(&[("siMLPe", s(0.05, 0.001, 3), s(0.1, 0.001, 3)), ("+ L_c", s(0.04, 0.001, 3), s(0.11, 0.001, 3))]);
+        assert_eq!(c, [("L_c lowers the error of siMLPe".to_string(), Verdict::Holds, Verdict::DoesNotHold)]);
+    }
 }

@@ -145,6 +145,41 @@ fn train_eval_export_on_tiny_synthetic_data() {
     assert!(int8_len * 3 < f32_len, "int8 file {int8_len} B, f32 file {f32_len} B");
 }
 
+/// The ablation over 2 seeds, 2 runs at a time; a third seed's runs are printed as command lines
+/// (and none once they ran), `--merge` refuses missing reports, and running one printed line then
+/// merging gives the 3-seed table with spreads and claims.
+#[test]
+fn ablation_runs_in_parallel_prints_its_runs_and_merges_their_reports() {
+    let dir = TempDir::new("ablation");
+    let out = dir.path("study");
+    let tiny = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--iters", "2", "--batch", "4"];
+    let common =
+        [&["ablation"], &tiny[..], &["--stride", "20", "--eval-stride", "50", "--quiet", "--out", s(&out)]].concat();
+    let table = ok(&[&common[..], &["--seeds", "1,2", "--jobs", "2"]].concat());
+    assert!(table.contains("| + L_rer |") && table.contains(" ± "), "{table}");
+    assert!(out.join("runs/lrer-s2.json").exists() && out.join("runs/simlpe-s1.imw").exists());
+    let printed = ok(&[&common[..], &["--seeds", "1,2,3", "--jobs", "2", "--print-commands"]].concat());
+    let lines: Vec<&str> = printed.lines().collect();
+    assert_eq!(lines.len(), 5, "{printed}");
+    assert!(
+        lines.iter().all(|l| l.ends_with(" --seeds 3") && !l.contains("--jobs") && !l.contains("--print-commands"))
+    );
+    assert!(lines[0].contains("--only simlpe") && lines[4].contains("--only lrer"));
+    let missing = fails(&[&common[..], &["--seeds", "1,2,3", "--merge"]].concat());
+    assert!(missing.contains("no report yet for simlpe-s3"), "{missing}");
+    for line in &lines {
+        let words: Vec<&str> = line.split(' ').skip(1).collect();
+        ok(&words);
+    }
+    assert_eq!(ok(&[&common[..], &["--seeds", "1,2,3", "--print-commands"]].concat()), "");
+    ok(&[&common[..], &["--seeds", "1,2,3", "--merge"]].concat());
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("ablation.json")).unwrap()).unwrap();
+    assert_eq!(report["rows"].as_array().map(Vec::len), Some(5));
+    assert_eq!(report["rows"][0]["seeds"], serde_json::json!([1, 2, 3]));
+    assert!(number(&report, "/rows/4/right_hand_l2/std") >= 0.0);
+    assert_eq!(report["claims"].as_array().map(Vec::len), Some(4));
+}
+
 /// `--horizon 25`: a one-shot predictor's weight file says 25 frames per forward pass; eval and
 /// predict use its one 25-frame forward pass and say so; fine-tuning keeps the horizon and refuses
 /// another; a one-shot classifier is refused.
