@@ -11,7 +11,8 @@
 //!   with the reply each line must get; the final predictions are computed here from a window the
 //!   scenario builds itself, holding each dropped value as the drop-out policy says.
 //!
-//! Also puts `memory.x` on the linker path and selects the linker scripts.
+//! Also puts `memory.x` on the linker path and selects the linker scripts (`link.rs`, shared with
+//! the board firmware in `stm32f405/`).
 
 use std::env;
 use std::error::Error;
@@ -29,16 +30,14 @@ use intentmotion::{
 
 type BuildResult<T = ()> = Result<T, Box<dyn Error>>;
 
+include!("link.rs");
+
 fn main() -> BuildResult {
     let out = PathBuf::from(env::var_os("OUT_DIR").ok_or("OUT_DIR not set")?);
-    fs::write(out.join("memory.x"), include_bytes!("memory.x"))?;
-    println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rustc-link-arg=-Tlink.x");
+    link_with_memory_x(include_bytes!("memory.x"))?;
     if env::var_os("CARGO_FEATURE_DEFMT").is_some() {
         println!("cargo:rustc-link-arg=-Tdefmt.x");
     }
-    println!("cargo:rerun-if-changed=memory.x");
-    println!("cargo:rerun-if-changed=build.rs");
 
     let mut src = String::new();
     writeln!(src, "/// CRC-32 of the predictor weight file the host used.")?;
