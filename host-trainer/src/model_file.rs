@@ -3,7 +3,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use intentmotion_core::format::{self, FormatError};
+use intentmotion_core::format::{self, FormatError, Storage};
 use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, PredictorWeights, Window, WindowError};
 
 /// Why a weight file or a window CSV could not be loaded.
@@ -92,6 +92,37 @@ pub fn load_classifier(path: &Path) -> Result<Box<ClassifierWeights<f32>>, LoadE
     let mut weights = Box::new(ClassifierWeights::zeroed());
     format::read_classifier(&bytes, &mut weights)
         .map_err(|error| LoadError::Format { path: path.to_path_buf(), error })?;
+    Ok(weights)
+}
+
+/// Reads a predictor weight file into int8 tables as `INTENTMOTION_WEIGHT_STORAGE=int8` builds
+/// them for the firmware: an f32 file quantized, an int8 file (`export --int8`) as it is.
+///
+/// # Errors
+/// I/O, or any [`FormatError`].
+pub fn load_predictor_int8(path: &Path) -> Result<Box<PredictorWeights<i8>>, LoadError> {
+    let bytes = read(path)?;
+    let error = |error| LoadError::Format { path: path.to_path_buf(), error };
+    if format::read_header(&bytes).map_err(error)?.storage == Storage::F32 {
+        return Ok(Box::new(load_predictor(path)?.quantize()));
+    }
+    let mut weights = Box::new(PredictorWeights::zeroed(true));
+    format::read_predictor(&bytes, &mut weights).map_err(error)?;
+    Ok(weights)
+}
+
+/// Reads a classifier weight file into int8 tables as [`load_predictor_int8`] does a predictor.
+///
+/// # Errors
+/// I/O, or any [`FormatError`].
+pub fn load_classifier_int8(path: &Path) -> Result<Box<ClassifierWeights<i8>>, LoadError> {
+    let bytes = read(path)?;
+    let error = |error| LoadError::Format { path: path.to_path_buf(), error };
+    if format::read_header(&bytes).map_err(error)?.storage == Storage::F32 {
+        return Ok(Box::new(load_classifier(path)?.quantize()));
+    }
+    let mut weights = Box::new(ClassifierWeights::zeroed());
+    format::read_classifier(&bytes, &mut weights).map_err(error)?;
     Ok(weights)
 }
 
