@@ -8,7 +8,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use cli::{
-    CliResult, ablation, bench_train, classify, demo, dropout, eval, export, import_pth, init, predict, rerun, train,
+    CliResult, ablation, bench_train, classify, demo, dropout, eval, export, import_pth, init, predict, rerun, stream,
+    train,
 };
 
 /// See the `mimalloc` entry in Cargo.toml.
@@ -53,6 +54,9 @@ enum Command {
     BenchTrain(bench_train::Args),
     /// Classify the intention in a window: `logits,l0,l1` and `class,k`.
     Classify(classify::Args),
+    /// Stream a trial to a device speaking the line protocol (e.g. the board firmware under QEMU):
+    /// frames at --rate, a pipeline prediction every --every frames; replies, latencies, losses.
+    Stream(stream::Args),
 }
 
 fn main() -> ExitCode {
@@ -81,5 +85,6 @@ fn run(cli: Cli) -> CliResult {
         Command::Dropout(args) => dropout::run(&args),
         Command::BenchTrain(args) => bench_train::run(&args),
         Command::Classify(args) => classify::run(&args),
+        Command::Stream(args) => stream::run(&args),
     }
 }

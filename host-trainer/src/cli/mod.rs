@@ -15,6 +15,7 @@ pub mod init;
 pub mod output;
 pub mod predict;
 pub mod rerun;
+pub mod stream;
 pub mod train;
 
 /// What a subcommand returns: an error is printed as `error: …` and exits non-zero.

@@ -43,7 +43,7 @@ fn parse_intention(s: &str) -> Result<Intention, String> {
 }
 
 /// `--frames`: `10` or `25`.
-fn parse_frames(s: &str) -> Result<usize, String> {
+pub fn parse_frames(s: &str) -> Result<usize, String> {
     match s {
         "10" => Ok(10),
         "25" => Ok(25),

@@ -1,0 +1,263 @@
+//! `intentmotion stream`: plays a trial to a device speaking the line protocol
+//! (`intentmotion_core::protocol`) over a UART link, as a robot computer would, and measures
+//! what comes back.
+//!
+//! Each frame goes out as a frame line (`{"t":ms,"joints":[…]}`, `t` = 33/34 ms steps from 0)
+//! at `--rate` frames per second; after every `--every`-th frame, once 50 frames are in, a
+//! pipeline command (`{"cmd":"predict","frames":F}`: the device's classifier picks the
+//! intention). The client waits for each reply before it sends the next line: a polled UART on
+//! a busy microcontroller drops the bytes that arrive while it predicts. Every prediction reply
+//! is written to stdout as `{"frame":k,"latency_us":µs,"reply":{…}}` (with `"match":bool` under
+//! a reference), then a summary line.
+//!
+//! A lost reply (timeout, or the link dropped) is counted and the link is reopened with backoff;
+//! the device and the reference are then reset (`{"cmd":"reset"}`) and the stream starts over
+//! from the next frame. The same handshake opens every connection: a firmware drops what it
+//! receives before it has set up its UART.
+//!
+//! Serial devices are not supported: the `serialport` crate (without its libudev feature) was
+//! not added; bridge a device to TCP (`socat`) instead.
+
+mod link;
+mod reference;
+
+use std::io::{self, Write as _};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use intentmotion_core::{FRAMES_IN, Frame};
+use intentmotion_trainer::data::{SyntheticConfig, csv::read_trial_csv, generate};
+
+use super::CliResult;
+use super::output::join;
+use super::predict::parse_frames;
+use link::{Link, Port};
+use reference::Reference;
+
+/// The arguments of `stream`.
+#[derive(clap::Args)]
+#[command(after_help = "Stdout: one JSON line per prediction reply, \
+    {\"frame\":k,\"latency_us\":µs,\"match\":true,\"reply\":{…}} (k: the trial frame after which it was \
+    asked; match: only with --reference-*), then the summary line \
+    `N replies, M errors, K lost[, X mismatches]; …` with the bytes sent and received and the link \
+    utilisation at --baud (10 bits per byte).\n\n\
+    Exit status: 0 only if every line got its reply, no reply was an error \
+    and (with --reference-*) every reply equals the reference's byte for byte.\n\n\
+    Example, against the board firmware under QEMU:\n  \
+    qemu-system-arm -machine netduinoplus2 -display none -monitor none -kernel FIRMWARE.elf \
+    -serial tcp:127.0.0.1:4444,server=on,wait=off &\n  \
+    intentmotion stream --port tcp:127.0.0.1:4444 --csv receiver/motion_000.csv --rate 0 \
+    --reference-predictor weights/predictor.imw --reference-classifier weights/classifier.imw --int8")]
+pub struct Args {
+    /// The device: `tcp:HOST:PORT` (QEMU's `-serial tcp:…`, a serial-to-TCP bridge), or a serial
+    /// device path (refused by this build: bridge it to TCP).
+    #[arg(long, value_parser = Port::parse)]
+    port: Port,
+    /// The link's bit rate: the utilisation figure of the summary.
+    #[arg(long, default_value_t = 921_600)]
+    baud: u32,
+    /// Trial CSV, generic layout (`t`, 27 joint values, `ree_x..z`, `intention`).
+    #[arg(long, required_unless_present = "synthetic", conflicts_with = "synthetic")]
+    csv: Option<PathBuf>,
+    /// Stream trial K of the built-in synthetic handovers (`train --synthetic`'s) instead of --csv.
+    #[arg(long, value_name = "K")]
+    synthetic: Option<usize>,
+    /// Frames per second (30 is the tracker's rate); 0: each line as soon as the last reply is in.
+    #[arg(long, default_value_t = 30.0)]
+    rate: f64,
+    /// Frames per prediction: 10 or 25.
+    #[arg(long, default_value_t = 25, value_parser = parse_frames)]
+    frames: usize,
+    /// Send a prediction command after every K-th frame (from the 50th on).
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    every: u32,
+    /// Milliseconds to wait for a reply before it counts as lost.
+    #[arg(long, default_value_t = 10_000)]
+    timeout_ms: u64,
+    /// Attempts to reopen a dropped link (100 ms apart, doubling to 2 s) before giving up.
+    #[arg(long, default_value_t = 8)]
+    retries: u32,
+    /// Compare every reply with a host session on this predictor weight file (and
+    /// --reference-classifier), fed the same lines.
+    #[arg(long, requires = "reference_classifier")]
+    reference_predictor: Option<PathBuf>,
+    /// The reference session's classifier weight file.
+    #[arg(long, requires = "reference_predictor")]
+    reference_classifier: Option<PathBuf>,
+    /// The reference uses int8 tables, as a firmware built with INTENTMOTION_WEIGHT_STORAGE=int8
+    /// (f32 files quantized exactly as its build script does).
+    #[arg(long, requires = "reference_predictor")]
+    int8: bool,
+}
+
+/// What came back over the stream.
+#[derive(Default)]
+struct Tally {
+    replies: u64,
+    errors: u64,
+    lost: u64,
+    predictions: u64,
+    mismatches: u64,
+}
+
+/// One line's exchange: the reply, or none.
+enum Exchange {
+    /// The reply line (without `\n`), the round trip, and whether it equals the reference's
+    /// (`None` without a reference).
+    Reply(Vec<u8>, Duration, Option<bool>),
+    /// No reply: the link was reopened and both sessions reset.
+    Lost,
+}
+
+/// The link, the reference and the tallies of one run.
+struct Streamer<'a> {
+    args: &'a Args,
+    link: Link,
+    reference: Option<Reference>,
+    tally: Tally,
+}
+
+/// `{"cmd":"reset"}`: what every connection starts with.
+const RESET: &[u8] = br#"{"cmd":"reset"}"#;
+/// The reply to [`RESET`].
+const RESET_OK: &[u8] = br#"{"ok":"reset"}"#;
+/// How long the handshake waits for the reset reply before sending the reset again.
+const HANDSHAKE_WAIT: Duration = Duration::from_millis(500);
+
+impl Streamer<'_> {
+    /// Sends `line`, waits for its reply and checks it against the reference.
+    fn exchange(&mut self, line: &[u8]) -> io::Result<Exchange> {
+        let expected = self.reference.as_mut().map(|r| r.reply(line));
+        let start = Instant::now();
+        let mut reply = Vec::new();
+        let sent = self.link.send(line);
+        let deadline = start + Duration::from_millis(self.args.timeout_ms);
+        if sent.and_then(|()| self.link.receive(&mut reply, deadline)).is_err() {
+            self.tally.lost += 1;
+            self.resync()?;
+            return Ok(Exchange::Lost);
+        }
+        let latency = start.elapsed();
+        self.tally.replies += 1;
+        if reply.starts_with(b"{\"error\"") {
+            self.tally.errors += 1;
+            eprintln!("error reply to {}: {}", String::from_utf8_lossy(line), String::from_utf8_lossy(&reply));
+        }
+        let matched = expected.map(|want| want == reply);
+        if matched == Some(false) {
+            self.tally.mismatches += 1;
+            eprintln!("reply to {} differs from the reference's", String::from_utf8_lossy(line));
+        }
+        Ok(Exchange::Reply(reply, latency, matched))
+    }
+
+    /// Reopens the link after a failure, then resets both sessions.
+    fn resync(&mut self) -> io::Result<()> {
+        self.link.reopen(self.args.baud)?;
+        self.handshake()
+    }
+
+    /// Resets the device (and the reference): sends a newline (ending any torn line) and
+    /// `{"cmd":"reset"}` until `{"ok":"reset"}` comes back, then discards what else arrives
+    /// until the link has been quiet for [`HANDSHAKE_WAIT`] (replies to earlier lines, or to a
+    /// reset sent twice).
+    fn handshake(&mut self) -> io::Result<()> {
+        if let Some(reference) = &mut self.reference {
+            reference.reply(RESET);
+        }
+        let deadline = Instant::now() + Duration::from_millis(self.args.timeout_ms);
+        let mut line = Vec::new();
+        while Instant::now() < deadline {
+            self.link.send(b"")?;
+            self.link.send(RESET)?;
+            let wait = (Instant::now() + HANDSHAKE_WAIT).min(deadline);
+            while self.link.receive(&mut line, wait).is_ok() {
+                if line == RESET_OK {
+                    while self.link.receive(&mut line, Instant::now() + HANDSHAKE_WAIT).is_ok() {}
+                    return Ok(());
+                }
+            }
+        }
+        Err(io::Error::new(io::ErrorKind::TimedOut, "the device did not answer {\"cmd\":\"reset\"}"))
+    }
+}
+
+/// The trial's frames: `--csv`, or synthetic trial `--synthetic`.
+fn trial_frames(args: &Args) -> Result<Vec<Frame>, Box<dyn std::error::Error>> {
+    match (&args.csv, args.synthetic) {
+        (Some(path), _) => Ok(read_trial_csv(path, 0)?.frames),
+        (None, Some(k)) => {
+            let cfg = SyntheticConfig { trials: k + 1, ..SyntheticConfig::default() };
+            Ok(generate(cfg).trials.pop().ok_or("no synthetic trial")?.frames)
+        }
+        (None, None) => Err("give --csv or --synthetic".into()),
+    }
+}
+
+/// The frame line of frame `k`: timestamp 33/34 ms steps (30 Hz), values in shortest form.
+fn frame_line(k: usize, frame: &Frame) -> String {
+    let t = (k as u64 * 100).div_ceil(3);
+    format!("{{\"t\":{t},\"joints\":[{}]}}", join(frame))
+}
+
+/// Streams the trial; prints the prediction replies and the summary.
+pub fn run(args: &Args) -> CliResult {
+    let frames = trial_frames(args)?;
+    let reference = match (&args.reference_predictor, &args.reference_classifier) {
+        (Some(p), Some(c)) => Some(Reference::load(p, c, args.int8)?),
+        _ => None,
+    };
+    let link = Link::open(&args.port, args.baud, args.retries)?;
+    let mut s = Streamer { args, link, reference, tally: Tally::default() };
+    s.handshake()?;
+    let predict = format!("{{\"cmd\":\"predict\",\"frames\":{}}}", args.frames);
+    let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate));
+    let mut out = io::stdout().lock();
+    let start = Instant::now();
+    let mut since_reset = 0usize;
+    for (k, frame) in frames.iter().enumerate() {
+        if let Some(period) = period {
+            std::thread::sleep((start + period * k as u32).saturating_duration_since(Instant::now()));
+        }
+        if let Exchange::Lost = s.exchange(frame_line(k, frame).as_bytes())? {
+            since_reset = 0;
+            continue;
+        }
+        since_reset += 1;
+        if since_reset < FRAMES_IN || !(since_reset - FRAMES_IN).is_multiple_of(args.every as usize) {
+            continue;
+        }
+        match s.exchange(predict.as_bytes())? {
+            Exchange::Lost => since_reset = 0,
+            Exchange::Reply(reply, latency, matched) => {
+                s.tally.predictions += 1;
+                let matched = matched.map_or_else(String::new, |m| format!(",\"match\":{m}"));
+                let reply = String::from_utf8_lossy(&reply);
+                writeln!(out, "{{\"frame\":{k},\"latency_us\":{}{matched},\"reply\":{reply}}}", latency.as_micros())?;
+            }
+        }
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let t = &s.tally;
+    let utilisation = |bytes: u64| 100.0 * bytes as f64 * 10.0 / f64::from(args.baud) / elapsed.max(1e-9);
+    let compared = if s.reference.is_some() { format!(", {} mismatches", t.mismatches) } else { String::new() };
+    writeln!(
+        out,
+        "{} replies, {} errors, {} lost{compared}; {} predictions, {} reconnects; sent {} B, received {} B in {elapsed:.3} s; \
+         link utilisation at {} Bd: {:.1} % out, {:.1} % in",
+        t.replies,
+        t.errors,
+        t.lost,
+        t.predictions,
+        s.link.reconnects,
+        s.link.sent,
+        s.link.received,
+        args.baud,
+        utilisation(s.link.sent),
+        utilisation(s.link.received)
+    )?;
+    if t.errors + t.lost + t.mismatches > 0 {
+        return Err(format!("{} errors, {} lost, {} mismatches", t.errors, t.lost, t.mismatches).into());
+    }
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! `intentmotion stream` against an in-process device: a TCP server answering with the host
+//! `Session` on the committed weights, as the board firmware does over its USART. Checks the
+//! prediction lines, the summary, the comparison with `--reference-*`, and a dropped link.
+
+use std::io::{Read, Write};
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use intentmotion_core::protocol::{LINE_CAPACITY, LineBuffer, REPLY_CAPACITY, Session, write_reply};
+use intentmotion_core::stream::StreamConfig;
+use intentmotion_trainer::model_file::{load_classifier, load_predictor};
+
+fn weights(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../weights").join(name)
+}
+
+/// Serves the protocol on a free local port; the first connection is closed, unanswered, at
+/// its `drop_at`-th line (counting the handshake's reset). Returns `tcp:127.0.0.1:PORT`.
+fn device(drop_at: Option<usize>) -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("bind: {e}"));
+    let port = listener.local_addr().unwrap_or_else(|e| panic!("{e}")).port();
+    let predictor = load_predictor(&weights("predictor.imw")).unwrap_or_else(|e| panic!("{e}"));
+    let classifier = load_classifier(&weights("classifier.imw")).unwrap_or_else(|e| panic!("{e}"));
+    std::thread::spawn(move || {
+        let mut session = Box::new(Session::new(&*predictor, &*classifier, StreamConfig::DEFAULT));
+        let mut reply = vec![0u8; REPLY_CAPACITY];
+        let mut drop_at = drop_at;
+        for connection in listener.incoming() {
+            let Ok(mut stream) = connection else { return };
+            let mut lines = LineBuffer::<LINE_CAPACITY>::new();
+            let (mut seen, mut chunk) = (0, [0u8; 4096]);
+            'connection: while let Ok(n @ 1..) = stream.read(&mut chunk) {
+                for &byte in &chunk[..n] {
+                    let Some(line) = lines.push(byte) else { continue };
+                    seen += 1;
+                    if drop_at == Some(seen) {
+                        drop_at = None;
+                        break 'connection;
+                    }
+                    let result = line.and_then(|line| session.handle(line));
+                    let len = write_reply(&result, &mut reply).unwrap_or_else(|e| panic!("{e:?}"));
+                    if stream.write_all(&reply[..len]).is_err() {
+                        break 'connection;
+                    }
+                }
+            }
+        }
+    });
+    format!("tcp:127.0.0.1:{port}")
+}
+
+fn stream(port: &str, extra: &[&str]) -> Output {
+    let (p, c) = (weights("predictor.imw"), weights("classifier.imw"));
+    let mut args = vec!["stream", "--port", port, "--synthetic", "0", "--every", "10", "--timeout-ms", "20000"];
+    args.extend(["--reference-predictor", p.to_str().unwrap_or_default()]);
+    args.extend(["--reference-classifier", c.to_str().unwrap_or_default()]);
+    args.extend(extra);
+    Command::new(env!("CARGO_BIN_EXE_intentmotion")).args(&args).output().unwrap_or_else(|e| panic!("spawn: {e}"))
+}
+
+fn stdout_lines(out: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&out.stdout).lines().map(str::to_owned).collect()
+}
+
+#[test]
+fn stream_gets_every_reply_and_it_equals_the_reference() {
+    let started = std::time::Instant::now();
+    let out = stream(&device(None), &["--rate", "400", "--frames", "10"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let lines = stdout_lines(&out);
+    let (summary, predictions) = lines.split_last().unwrap_or_else(|| panic!("no output"));
+    assert!(!predictions.is_empty(), "{lines:?}");
+    let mut frames = Vec::new();
+    for line in predictions {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
+        frames.push(v["frame"].as_u64().unwrap_or_default());
+        assert_eq!(v["match"], serde_json::Value::Bool(true), "{line}");
+        assert!(v["latency_us"].as_u64().is_some_and(|us| us > 0), "{line}");
+        assert_eq!(v["reply"]["prediction"].as_array().map(Vec::len), Some(10), "{line}");
+        assert!(v["reply"]["intention"].as_u64().is_some_and(|i| i <= 1), "{line}");
+    }
+    // --every 10: after the 50th frame (index 49), the 60th, …
+    let want: Vec<u64> = (49..).step_by(10).take(frames.len()).collect();
+    assert_eq!(frames, want);
+    // One reply per frame and per prediction; the trial ends fewer than 10 frames after the last one.
+    let replies: u64 = summary.split(' ').next().and_then(|n| n.parse().ok()).unwrap_or_default();
+    let trial_frames = replies - predictions.len() as u64;
+    let last = want.last().copied().unwrap_or_default();
+    assert!((last + 1..last + 11).contains(&trial_frames), "{summary}");
+    let tail = format!(" replies, 0 errors, 0 lost, 0 mismatches; {} predictions, 0 reconnects;", predictions.len());
+    assert!(summary.contains(&tail), "{summary}");
+    assert!(summary.contains("link utilisation at 921600 Bd"), "{summary}");
+    // --rate 400: the last frame went out no earlier than (frames - 1) / 400 s after the first.
+    assert!(started.elapsed().as_secs_f64() >= (trial_frames - 1) as f64 / 400.0, "{summary}");
+}
+
+#[test]
+fn stream_reopens_a_dropped_link_and_counts_the_lost_reply() {
+    // Line 1 is the handshake's reset, so line 21 is frame 19: its reply is lost.
+    let out = stream(&device(Some(21)), &["--rate", "0"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a lost reply must fail the run");
+    assert!(stderr.contains("0 errors, 1 lost, 0 mismatches"), "{stderr}");
+    let lines = stdout_lines(&out);
+    let summary = lines.last().map_or("", String::as_str);
+    assert!(summary.contains(", 0 errors, 1 lost, 0 mismatches;") && summary.contains(", 1 reconnects;"), "{summary}");
+    // The stream restarts after the reset: the first prediction needs 50 frames after frame 19.
+    let first: serde_json::Value = serde_json::from_str(&lines[0]).unwrap_or_else(|e| panic!("{}: {e}", lines[0]));
+    assert_eq!(first["frame"], 69, "{}", lines[0]);
+    assert_eq!(first["match"], true, "{}", lines[0]);
+    assert_eq!(first["reply"]["prediction"].as_array().map(Vec::len), Some(25));
+}
+
+#[test]
+fn stream_rejects_a_bad_port() {
+    let out = Command::new(env!("CARGO_BIN_EXE_intentmotion"))
+        .args(["stream", "--port", "tcp:nowhere", "--synthetic", "0"])
+        .output()
+        .unwrap_or_else(|e| panic!("spawn: {e}"));
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected tcp:HOST:PORT"));
+}
