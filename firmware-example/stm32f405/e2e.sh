@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# End to end: the board firmware (this crate) under QEMU netduinoplus2, its USART1 on a TCP
+# port, streamed a trial by `intentmotion stream --rate 0`. Every reply, each prediction in
+# particular, must equal byte for byte the reply of a host Session with the same weight files
+# and storage (`--reference-*`, `--int8`): a reply's numbers are the shortest decimals of the
+# f32 bits, so equal text is equal bits. Then the same for two synthetic trials.
+#
+# Usage: firmware-example/stm32f405/e2e.sh [TRIAL.csv]   (default: a dhd-handover receiver trial)
+# Honours INTENTMOTION_SHARED, INTENTMOTION_{PREDICTOR,CLASSIFIER}_WEIGHTS, INTENTMOTION_WEIGHT_STORAGE
+# (default int8), CARGO_BUILD_JOBS, E2E_PORT. Exits non-zero on any mismatch, error reply, lost
+# reply or timeout.
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/../.." && pwd)
+shared=${INTENTMOTION_SHARED:-$root/../shared}
+trial=${1:-$shared/datasets/dhd-handover/receiver/motion_000.csv}
+test -f "$trial" || { echo "e2e: no trial CSV $trial"; exit 1; }
+
+# The firmware's tables and the reference come from the same files with the same storage.
+export INTENTMOTION_WEIGHT_STORAGE=${INTENTMOTION_WEIGHT_STORAGE:-int8}
+export INTENTMOTION_PREDICTOR_WEIGHTS=${INTENTMOTION_PREDICTOR_WEIGHTS:-$root/weights/predictor.imw}
+export INTENTMOTION_CLASSIFIER_WEIGHTS=${INTENTMOTION_CLASSIFIER_WEIGHTS:-$root/weights/classifier.imw}
+case $INTENTMOTION_WEIGHT_STORAGE in
+  int8) int8=(--int8) ;;
+  f32) int8=() ;;
+  *) echo "e2e: INTENTMOTION_WEIGHT_STORAGE must be f32 or int8"; exit 1 ;;
+esac
+
+echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables) and the intentmotion CLI"
+(cd "$here" && CARGO_TARGET_DIR="$here/target" cargo build --release -q)
+(cd "$root" && cargo build --release -q -p intentmotion-trainer --bin intentmotion)
+elf=$here/target/thumbv7em-none-eabihf/release/intentmotion-stm32f405
+cli=$root/target/release/intentmotion
+
+port=${E2E_PORT:-$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}
+log=$(mktemp -d)
+qemu_pid=
+cleanup() {
+  if [ -n "$qemu_pid" ]; then kill "$qemu_pid" 2>/dev/null || true; wait "$qemu_pid" 2>/dev/null || true; fi
+  rm -rf "$log"
+}
+trap cleanup EXIT
+qemu-system-arm -machine netduinoplus2 -display none -monitor none -kernel "$elf" \
+  -serial "tcp:127.0.0.1:$port,server=on,wait=off" </dev/null >"$log/qemu.log" 2>&1 &
+qemu_pid=$!
+
+# One trial through the firmware; the client retries the connection while QEMU starts.
+stream() {
+  local name=$1
+  shift
+  local start=$SECONDS status=0
+  timeout 900 "$cli" stream --port "tcp:127.0.0.1:$port" --rate 0 --frames 25 --every 1 \
+    --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" \
+    "${int8[@]}" "$@" >"$log/out" 2>"$log/err" || status=$?
+  local summary predictions
+  summary=$(tail -1 "$log/out")
+  predictions=$(grep -c '^{"frame":' "$log/out" || true)
+  echo "$name: $summary ($((SECONDS - start)) s)"
+  if [ "$status" -ne 0 ] || [ "$predictions" -eq 0 ] || grep -q '"match":false' "$log/out"; then
+    head -20 "$log/err"
+    [ "$status" -eq 124 ] && echo "e2e: $name timed out"
+    echo "e2e: $name FAILED (exit $status, $predictions predictions)"
+    exit 1
+  fi
+}
+
+echo "--- QEMU netduinoplus2 (USART1 on tcp:127.0.0.1:$port), $(qemu-system-arm --version | head -1)"
+stream "$(basename "$trial")" --csv "$trial"
+stream "synthetic trial 0 (collaborative)" --synthetic 0
+stream "synthetic trial 1 (non-collaborative)" --synthetic 1
+kill -0 "$qemu_pid" 2>/dev/null || { echo "e2e: QEMU died"; cat "$log/qemu.log"; exit 1; }
+echo "e2e: every reply equals the host's, bit for bit"
