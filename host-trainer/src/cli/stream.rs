@@ -15,8 +15,8 @@
 //! from the next frame. The same handshake opens every connection: a firmware drops what it
 //! receives before it has set up its UART.
 //!
-//! Serial devices are not supported: the `serialport` crate (without its libudev feature) was
-//! not added; bridge a device to TCP (`socat`) instead.
+//! `--port` is `tcp:HOST:PORT`, or a serial device opened at `--baud` through the `serialport`
+//! crate (8N1, no flow control), e.g. the pseudo-terminal of QEMU's `-serial pty`.
 
 mod link;
 mod reference;
@@ -50,10 +50,10 @@ use reference::Reference;
     --reference-predictor weights/predictor.imw --reference-classifier weights/classifier.imw --int8")]
 pub struct Args {
     /// The device: `tcp:HOST:PORT` (QEMU's `-serial tcp:…`, a serial-to-TCP bridge), or a serial
-    /// device path (refused by this build: bridge it to TCP).
+    /// device path (`/dev/ttyUSB0`, the pseudo-terminal of QEMU's `-serial pty`).
     #[arg(long, value_parser = Port::parse)]
     port: Port,
-    /// The link's bit rate: the utilisation figure of the summary.
+    /// The link's bit rate: a serial device's, and the utilisation figure of the summary.
     #[arg(long, default_value_t = 921_600)]
     baud: u32,
     /// Trial CSV, generic layout (`t`, 27 joint values, `ree_x..z`, `intention`).

@@ -167,21 +167,24 @@ fn connect(port: &Port, baud: u32) -> io::Result<Box<dyn Transport>> {
 }
 
 mod serial {
-    //! Serial devices: not built in (see `open`).
+    //! Serial devices, through the `serialport` crate (termios on Unix).
 
     use std::io;
+    use std::time::Duration;
+
+    use serialport::SerialPort;
 
     use super::Transport;
 
-    /// A serial device path is refused: the `serialport` crate is not a dependency (see the
-    /// `stream` module docs); bridge the device to TCP instead.
-    pub fn open(path: &str, _baud: u32) -> io::Result<Box<dyn Transport>> {
-        Err(io::Error::new(
-            io::ErrorKind::Unsupported,
-            format!(
-                "{path}: serial devices are not supported in this build; bridge it to TCP (e.g. \
-                 `socat TCP-LISTEN:4444,reuseaddr FILE:{path},b921600,raw`) and pass --port tcp:127.0.0.1:4444"
-            ),
-        ))
+    impl Transport for Box<dyn SerialPort> {
+        fn set_timeout(&mut self, timeout: Duration) -> io::Result<()> {
+            SerialPort::set_timeout(self.as_mut(), timeout.max(Duration::from_millis(1))).map_err(io::Error::from)
+        }
+    }
+
+    /// Opens the serial device `path` at `baud`, 8N1, no flow control.
+    pub fn open(path: &str, baud: u32) -> io::Result<Box<dyn Transport>> {
+        let port = serialport::new(path, baud).timeout(Duration::from_secs(1)).open().map_err(io::Error::from)?;
+        Ok(Box::new(port))
     }
 }
