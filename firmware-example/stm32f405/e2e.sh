@@ -3,7 +3,8 @@
 # port, streamed a trial by `intentmotion stream --rate 0`. Every reply, each prediction in
 # particular, must equal byte for byte the reply of a host Session with the same weight files
 # and storage (`--reference-*`, `--int8`): a reply's numbers are the shortest decimals of the
-# f32 bits, so equal text is equal bits. Then the same for two synthetic trials.
+# f32 bits, so equal text is equal bits. Then the same for two synthetic trials, and one over a
+# pseudo-terminal (QEMU's -serial pty: the client's serial-device path).
 #
 # Usage: firmware-example/stm32f405/e2e.sh [TRIAL.csv]   (default: a dhd-handover receiver trial)
 # Honours INTENTMOTION_SHARED, INTENTMOTION_{PREDICTOR,CLASSIFIER}_WEIGHTS, INTENTMOTION_WEIGHT_STORAGE
@@ -35,8 +36,12 @@ cli=$root/target/release/intentmotion
 port=${E2E_PORT:-$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}
 log=$(mktemp -d)
 qemu_pid=
+pty_pid=
 cleanup() {
-  if [ -n "$qemu_pid" ]; then kill "$qemu_pid" 2>/dev/null || true; wait "$qemu_pid" 2>/dev/null || true; fi
+  for pid in $qemu_pid $pty_pid; do
+    kill "$pid" 2>/dev/null || true
+    wait "$pid" 2>/dev/null || true
+  done
   rm -rf "$log"
 }
 trap cleanup EXIT
@@ -44,12 +49,12 @@ qemu-system-arm -machine netduinoplus2 -display none -monitor none -kernel "$elf
   -serial "tcp:127.0.0.1:$port,server=on,wait=off" </dev/null >"$log/qemu.log" 2>&1 &
 qemu_pid=$!
 
-# One trial through the firmware; the client retries the connection while QEMU starts.
+# One trial through the firmware at port $2; the client retries the connection while QEMU starts.
 stream() {
-  local name=$1
-  shift
+  local name=$1 device=$2
+  shift 2
   local start=$SECONDS status=0
-  timeout 900 "$cli" stream --port "tcp:127.0.0.1:$port" --rate 0 --frames 25 --every 1 \
+  timeout 900 "$cli" stream --port "$device" --rate 0 --frames 25 \
     --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" \
     "${int8[@]}" "$@" >"$log/out" 2>"$log/err" || status=$?
   local summary predictions
@@ -65,8 +70,21 @@ stream() {
 }
 
 echo "--- QEMU netduinoplus2 (USART1 on tcp:127.0.0.1:$port), $(qemu-system-arm --version | head -1)"
-stream "$(basename "$trial")" --csv "$trial"
-stream "synthetic trial 0 (collaborative)" --synthetic 0
-stream "synthetic trial 1 (non-collaborative)" --synthetic 1
+stream "$(basename "$trial")" "tcp:127.0.0.1:$port" --csv "$trial"
+stream "synthetic trial 0 (collaborative)" "tcp:127.0.0.1:$port" --synthetic 0
+stream "synthetic trial 1 (non-collaborative)" "tcp:127.0.0.1:$port" --synthetic 1
 kill -0 "$qemu_pid" 2>/dev/null || { echo "e2e: QEMU died"; cat "$log/qemu.log"; exit 1; }
+
+# The serial-device path of the client: USART1 on a pseudo-terminal (-serial pty).
+qemu-system-arm -machine netduinoplus2 -display none -monitor none -kernel "$elf" -serial pty \
+  </dev/null >"$log/qemu-pty.log" 2>&1 &
+pty_pid=$!
+for _ in $(seq 50); do
+  pty=$(grep -o '/dev/pts/[0-9]*' "$log/qemu-pty.log" | head -1 || true)
+  [ -n "$pty" ] && break
+  sleep 0.1
+done
+[ -n "$pty" ] || { echo "e2e: QEMU gave no pseudo-terminal"; cat "$log/qemu-pty.log"; exit 1; }
+echo "--- QEMU netduinoplus2 (USART1 on $pty)"
+stream "synthetic trial 1 over $pty, a prediction every 5 frames" "$pty" --synthetic 1 --every 5
 echo "e2e: every reply equals the host's, bit for bit"

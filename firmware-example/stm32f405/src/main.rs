@@ -4,7 +4,7 @@
 //! The main loop polls USART1 for bytes, splits them into lines with a [`LineBuffer`], answers
 //! each line with a [`Session`] (the pipeline, frames, classification, reset) and writes the
 //! reply line back. Nothing else runs and nothing is printed besides the replies: no
-//! semihosting, so the same ELF runs on a board.
+//! semihosting (which would stop a board without a debugger). Tested under QEMU only.
 //!
 //! The weight tables are the `intentmotion` crate's (int8 by default here, see
 //! `.cargo/config.toml`); the [`Session`] (35.7 KB), the line buffer and the reply buffer are
