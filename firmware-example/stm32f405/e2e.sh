@@ -33,7 +33,12 @@ echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables) and the in
 elf=$here/target/thumbv7em-none-eabihf/release/intentmotion-stm32f405
 cli=$root/target/release/intentmotion
 
-port=${E2E_PORT:-$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}
+# A free port (python3), else a random one in 20000..39999.
+free_port() {
+  python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])' 2>/dev/null ||
+    echo $((20000 + RANDOM % 20000))
+}
+port=${E2E_PORT:-$(free_port)}
 log=$(mktemp -d)
 qemu_pid=
 pty_pid=
