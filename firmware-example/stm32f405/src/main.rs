@@ -8,8 +8,8 @@
 //!
 //! The weight tables are the `intentmotion` crate's (int8 by default here, see
 //! `.cargo/config.toml`); the [`Session`] (35.7 KB), the line buffer and the reply buffer are
-//! `static`s in `.bss` (48.3 KB in all), so the stack only holds what one command needs (18 KB
-//! for a 25-frame pipeline command, as `firmware-example` measures it).
+//! `static`s in `.bss` (48.3 KB in all), so the stack only holds what one command needs (25.7 KB
+//! for a 25-frame pipeline command with int8 tables, as `firmware-example` measures it).
 //!
 //! Real hardware: the USART runs from the 16 MHz reset clock (no PLL setup), so a 25-frame
 //! pipeline command (20.3 M cycles, see the README) takes about 1.3 s, and bytes that arrive
