@@ -1,0 +1,95 @@
+#!/usr/bin/env bash
+# End to end: the board firmware (this crate) under QEMU netduinoplus2, its USART1 on a TCP
+# port, streamed a trial by `intentmotion stream --rate 0`. Every reply, each prediction in
+# particular, must equal byte for byte the reply of a host Session with the same weight files
+# and storage (`--reference-*`, `--int8`): a reply's numbers are the shortest decimals of the
+# f32 bits, so equal text is equal bits. Then the same for two synthetic trials, and one over a
+# pseudo-terminal (QEMU's -serial pty: the client's serial-device path).
+#
+# Usage: firmware-example/stm32f405/e2e.sh [TRIAL.csv]   (default: a dhd-handover receiver trial)
+# Honours INTENTMOTION_SHARED, INTENTMOTION_{PREDICTOR,CLASSIFIER}_WEIGHTS, INTENTMOTION_WEIGHT_STORAGE
+# (default int8), CARGO_BUILD_JOBS, E2E_PORT. Exits non-zero on any mismatch, error reply, lost
+# reply or timeout.
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/../.." && pwd)
+shared=${INTENTMOTION_SHARED:-$root/../shared}
+trial=${1:-$shared/datasets/dhd-handover/receiver/motion_000.csv}
+test -f "$trial" || { echo "e2e: no trial CSV $trial"; exit 1; }
+
+# The firmware's tables and the reference come from the same files with the same storage.
+export INTENTMOTION_WEIGHT_STORAGE=${INTENTMOTION_WEIGHT_STORAGE:-int8}
+export INTENTMOTION_PREDICTOR_WEIGHTS=${INTENTMOTION_PREDICTOR_WEIGHTS:-$root/weights/predictor.imw}
+export INTENTMOTION_CLASSIFIER_WEIGHTS=${INTENTMOTION_CLASSIFIER_WEIGHTS:-$root/weights/classifier.imw}
+case $INTENTMOTION_WEIGHT_STORAGE in
+  int8) int8=(--int8) ;;
+  f32) int8=() ;;
+  *) echo "e2e: INTENTMOTION_WEIGHT_STORAGE must be f32 or int8"; exit 1 ;;
+esac
+
+echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables) and the intentmotion CLI"
+(cd "$here" && CARGO_TARGET_DIR="$here/target" cargo build --release -q)
+(cd "$root" && cargo build --release -q -p intentmotion-trainer --bin intentmotion)
+elf=$here/target/thumbv7em-none-eabihf/release/intentmotion-stm32f405
+cli=$root/target/release/intentmotion
+
+# A free port (python3), else a random one in 20000..39999.
+free_port() {
+  python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])' 2>/dev/null ||
+    echo $((20000 + RANDOM % 20000))
+}
+port=${E2E_PORT:-$(free_port)}
+log=$(mktemp -d)
+qemu_pid=
+pty_pid=
+cleanup() {
+  for pid in $qemu_pid $pty_pid; do
+    kill "$pid" 2>/dev/null || true
+    wait "$pid" 2>/dev/null || true
+  done
+  rm -rf "$log"
+}
+trap cleanup EXIT
+qemu-system-arm -machine netduinoplus2 -display none -monitor none -kernel "$elf" \
+  -serial "tcp:127.0.0.1:$port,server=on,wait=off" </dev/null >"$log/qemu.log" 2>&1 &
+qemu_pid=$!
+
+# One trial through the firmware at port $2; the client retries the connection while QEMU starts.
+stream() {
+  local name=$1 device=$2
+  shift 2
+  local start=$SECONDS status=0
+  timeout 900 "$cli" stream --port "$device" --rate 0 --frames 25 \
+    --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" \
+    "${int8[@]}" "$@" >"$log/out" 2>"$log/err" || status=$?
+  local summary predictions
+  summary=$(tail -1 "$log/out")
+  predictions=$(grep -c '^{"frame":' "$log/out" || true)
+  echo "$name: $summary ($((SECONDS - start)) s)"
+  if [ "$status" -ne 0 ] || [ "$predictions" -eq 0 ] || grep -q '"match":false' "$log/out"; then
+    head -20 "$log/err"
+    [ "$status" -eq 124 ] && echo "e2e: $name timed out"
+    echo "e2e: $name FAILED (exit $status, $predictions predictions)"
+    exit 1
+  fi
+}
+
+echo "--- QEMU netduinoplus2 (USART1 on tcp:127.0.0.1:$port), $(qemu-system-arm --version | head -1)"
+stream "$(basename "$trial")" "tcp:127.0.0.1:$port" --csv "$trial"
+stream "synthetic trial 0 (collaborative)" "tcp:127.0.0.1:$port" --synthetic 0
+stream "synthetic trial 1 (non-collaborative)" "tcp:127.0.0.1:$port" --synthetic 1
+kill -0 "$qemu_pid" 2>/dev/null || { echo "e2e: QEMU died"; cat "$log/qemu.log"; exit 1; }
+
+# The serial-device path of the client: USART1 on a pseudo-terminal (-serial pty).
+qemu-system-arm -machine netduinoplus2 -display none -monitor none -kernel "$elf" -serial pty \
+  </dev/null >"$log/qemu-pty.log" 2>&1 &
+pty_pid=$!
+for _ in $(seq 50); do
+  pty=$(grep -o '/dev/pts/[0-9]*' "$log/qemu-pty.log" | head -1 || true)
+  [ -n "$pty" ] && break
+  sleep 0.1
+done
+[ -n "$pty" ] || { echo "e2e: QEMU gave no pseudo-terminal"; cat "$log/qemu-pty.log"; exit 1; }
+echo "--- QEMU netduinoplus2 (USART1 on $pty)"
+stream "synthetic trial 1 over $pty, a prediction every 5 frames" "$pty" --synthetic 1 --every 5
+echo "e2e: every reply equals the host's, bit for bit"
