@@ -4,7 +4,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use intentmotion_core::format::{self, FormatError, Storage};
-use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, PredictorWeights, Window, WindowError};
+use intentmotion_core::{ClassifierWeights, Element, FEATURES, FRAMES_IN, PredictorWeights, Window, WindowError};
 
 /// Why a weight file or a window CSV could not be loaded.
 #[derive(Debug)]
@@ -76,9 +76,13 @@ fn read(path: &Path) -> Result<Vec<u8>, LoadError> {
 /// # Errors
 /// I/O, or any [`FormatError`] (a classifier file is `WrongKind`).
 pub fn load_predictor(path: &Path) -> Result<Box<PredictorWeights<f32>>, LoadError> {
-    let bytes = read(path)?;
+    parse_predictor(path, &read(path)?)
+}
+
+/// The predictor in `bytes`, read from `path`, in the tables of element type `E`.
+fn parse_predictor<E: Element>(path: &Path, bytes: &[u8]) -> Result<Box<PredictorWeights<E>>, LoadError> {
     let mut weights = Box::new(PredictorWeights::zeroed(true));
-    format::read_predictor(&bytes, &mut weights)
+    format::read_predictor(bytes, &mut weights)
         .map_err(|error| LoadError::Format { path: path.to_path_buf(), error })?;
     Ok(weights)
 }
@@ -88,11 +92,21 @@ pub fn load_predictor(path: &Path) -> Result<Box<PredictorWeights<f32>>, LoadErr
 /// # Errors
 /// I/O, or any [`FormatError`] (a predictor file is `WrongKind`).
 pub fn load_classifier(path: &Path) -> Result<Box<ClassifierWeights<f32>>, LoadError> {
-    let bytes = read(path)?;
+    parse_classifier(path, &read(path)?)
+}
+
+/// The classifier in `bytes`, read from `path`, in the tables of element type `E`.
+fn parse_classifier<E: Element>(path: &Path, bytes: &[u8]) -> Result<Box<ClassifierWeights<E>>, LoadError> {
     let mut weights = Box::new(ClassifierWeights::zeroed());
-    format::read_classifier(&bytes, &mut weights)
+    format::read_classifier(bytes, &mut weights)
         .map_err(|error| LoadError::Format { path: path.to_path_buf(), error })?;
     Ok(weights)
+}
+
+/// Whether the weight file in `bytes` (read from `path`) stores f32 tables.
+fn stores_f32(path: &Path, bytes: &[u8]) -> Result<bool, LoadError> {
+    let header = format::read_header(bytes).map_err(|error| LoadError::Format { path: path.to_path_buf(), error })?;
+    Ok(header.storage == Storage::F32)
 }
 
 /// Reads a predictor weight file into int8 tables as `INTENTMOTION_WEIGHT_STORAGE=int8` builds
@@ -102,13 +116,10 @@ pub fn load_classifier(path: &Path) -> Result<Box<ClassifierWeights<f32>>, LoadE
 /// I/O, or any [`FormatError`].
 pub fn load_predictor_int8(path: &Path) -> Result<Box<PredictorWeights<i8>>, LoadError> {
     let bytes = read(path)?;
-    let error = |error| LoadError::Format { path: path.to_path_buf(), error };
-    if format::read_header(&bytes).map_err(error)?.storage == Storage::F32 {
-        return Ok(Box::new(load_predictor(path)?.quantize()));
+    if stores_f32(path, &bytes)? {
+        return Ok(Box::new(parse_predictor::<f32>(path, &bytes)?.quantize()));
     }
-    let mut weights = Box::new(PredictorWeights::zeroed(true));
-    format::read_predictor(&bytes, &mut weights).map_err(error)?;
-    Ok(weights)
+    parse_predictor(path, &bytes)
 }
 
 /// Reads a classifier weight file into int8 tables as [`load_predictor_int8`] does a predictor.
@@ -117,13 +128,10 @@ pub fn load_predictor_int8(path: &Path) -> Result<Box<PredictorWeights<i8>>, Loa
 /// I/O, or any [`FormatError`].
 pub fn load_classifier_int8(path: &Path) -> Result<Box<ClassifierWeights<i8>>, LoadError> {
     let bytes = read(path)?;
-    let error = |error| LoadError::Format { path: path.to_path_buf(), error };
-    if format::read_header(&bytes).map_err(error)?.storage == Storage::F32 {
-        return Ok(Box::new(load_classifier(path)?.quantize()));
+    if stores_f32(path, &bytes)? {
+        return Ok(Box::new(parse_classifier::<f32>(path, &bytes)?.quantize()));
     }
-    let mut weights = Box::new(ClassifierWeights::zeroed());
-    format::read_classifier(&bytes, &mut weights).map_err(error)?;
-    Ok(weights)
+    parse_classifier(path, &bytes)
 }
 
 /// Reads a window CSV: 50 rows of 27 comma-separated numbers, oldest first; an optional first
