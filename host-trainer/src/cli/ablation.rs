@@ -90,8 +90,9 @@ pub fn run(args: &Args) -> CliResult {
         let names: Vec<String> = missing.iter().map(Run::stem).collect();
         return Err(format!("--merge: no report yet for {} in {}", names.join(", "), runs_dir.display()).into());
     }
-    let (dataset, line) = load_data(data)?;
+    // The data are read only to train: the tables come from the reports, which name their data.
     if !missing.is_empty() {
+        let (dataset, line) = load_data(data)?;
         let (train, test) = dataset.split(fold)?;
         eprintln!("{line}; training on all folds but {fold}, testing on it: {} runs, {} at once", missing.len(), jobs);
         let pretrained = pretrained.as_deref().map(load_predictor).transpose()?;
@@ -109,7 +110,7 @@ pub fn run(args: &Args) -> CliResult {
         };
         let failures = Mutex::new(Vec::new());
         ablation::run_parallel(&setup, &missing, *jobs, |run, result| {
-            let saved = result.map_err(|e| e.to_string()).and_then(|r| save_run(&runs_dir, run, &r));
+            let saved = result.map_err(|e| e.to_string()).and_then(|r| save_run(&runs_dir, run, &r, &line));
             match saved {
                 Ok(()) => eprintln!("ablation run {} done", run.stem()),
                 Err(e) => failures.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push(e),
@@ -120,7 +121,7 @@ pub fn run(args: &Args) -> CliResult {
             return Err(failures.join("; ").into());
         }
     }
-    let table = tables(out, &runs_dir, &rows, &seeds, &line, fold)?;
+    let table = tables(out, &runs_dir, &rows, &seeds, fold)?;
     println!("{table}");
     Ok(())
 }
@@ -156,10 +157,11 @@ fn shell_quote(word: &str) -> String {
     }
 }
 
-/// Writes a finished run's weight file and report.
-fn save_run(runs_dir: &Path, run: Run, r: &ablation::RowResult) -> Result<(), String> {
+/// Writes a finished run's weight file and report (`data`: the data source line).
+fn save_run(runs_dir: &Path, run: Run, r: &ablation::RowResult, data: &str) -> Result<(), String> {
     let m = report::means(&r.folds);
     let report = json!({
+        "data": data,
         "row": run.row.name,
         "slug": run.row.slug(),
         "seed": run.seed,
@@ -187,20 +189,14 @@ fn metric(report: &Value, pointer: &str) -> Result<f64, String> {
 }
 
 /// Builds ablation.md, ablation.json and loss.png from the runs' reports; returns the markdown.
-fn tables(
-    out: &Path,
-    runs_dir: &Path,
-    rows: &[ablation::Row],
-    seeds: &[u64],
-    line: &str,
-    fold: usize,
-) -> Result<String, String> {
+fn tables(out: &Path, runs_dir: &Path, rows: &[ablation::Row], seeds: &[u64], fold: usize) -> Result<String, String> {
     const METRICS: [(&str, &str); 3] =
         [("body", "/mean/body_l2"), ("hand", "/mean/right_hand_l2"), ("final", "/mean/final_frame_body_l2")];
     let mut spreads = Vec::new();
     let mut json_rows = Vec::new();
     let mut histories = Vec::new();
-    let mut baselines = None;
+    // The first run's report: the data line and the baselines, the same for every run.
+    let mut first = None;
     for &row in rows {
         let reports: Vec<Value> =
             seeds.iter().map(|&seed| read_report(runs_dir, &Run { row, seed })).collect::<Result<_, _>>()?;
@@ -224,18 +220,13 @@ fn tables(
                 histories.push((row.name.to_string(), History { total, ..History::default() }));
             }
         }
-        if baselines.is_none() {
-            baselines = reports.first().map(|r| {
-                (
-                    metric(r, "/baselines/zero_velocity/body_l2"),
-                    metric(r, "/baselines/zero_velocity/right_hand_l2"),
-                    metric(r, "/baselines/constant_velocity/body_l2"),
-                    metric(r, "/baselines/constant_velocity/right_hand_l2"),
-                )
-            });
+        if first.is_none() {
+            first = reports.into_iter().next();
         }
         spreads.push((row.name, per_metric[0], per_metric[1], per_metric[2]));
     }
+    let first = first.ok_or("no runs")?;
+    let line = first.get("data").and_then(Value::as_str).ok_or("a run report has no data line")?;
     let seed_list: Vec<String> = seeds.iter().map(u64::to_string).collect();
     let mut md = format!(
         "{line}; fold {fold}; seeds {}: mean ± std over the seeds\n\n| row | body L2 (m) | right hand L2 (m) | final frame L2 (m) |\n|---|---|---|---|\n",
@@ -244,9 +235,12 @@ fn tables(
     for (name, body, hand, last) in &spreads {
         md.push_str(&format!("| {name} | {body} | {hand} | {last} |\n"));
     }
-    if let Some((zb, zh, cb, ch)) = baselines {
-        md.push_str(&format!("| zero-velocity | {:.4} | {:.4} | |\n", zb?, zh?));
-        md.push_str(&format!("| constant-velocity | {:.4} | {:.4} | |\n", cb?, ch?));
+    for (name, key) in [("zero-velocity", "zero_velocity"), ("constant-velocity", "constant_velocity")] {
+        let (body, hand) = (
+            metric(&first, &format!("/baselines/{key}/body_l2"))?,
+            metric(&first, &format!("/baselines/{key}/right_hand_l2"))?,
+        );
+        md.push_str(&format!("| {name} | {body:.4} | {hand:.4} | |\n"));
     }
     let claim_rows: Vec<(&str, Spread, Spread)> = spreads.iter().map(|&(n, b, h, _)| (n, b, h)).collect();
     let claims = ablation::claims(&claim_rows);
