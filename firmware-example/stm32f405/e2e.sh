@@ -33,13 +33,7 @@ echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables) and the in
 elf=$here/target/thumbv7em-none-eabihf/release/intentmotion-stm32f405
 cli=$root/target/release/intentmotion
 
-# Flash and static RAM of the board firmware (the same sections as .ci/run counts for firmware-example).
-llvm_bin="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/bin"
-"$llvm_bin/llvm-size" -A "$elf" | awk -v storage="$INTENTMOTION_WEIGHT_STORAGE" '
-  $1 == ".vector_table" || $1 == ".text" || $1 == ".rodata" { flash += $2 }
-  $1 == ".data" { flash += $2; ram += $2 }
-  $1 == ".bss" || $1 == ".uninit" { ram += $2 }
-  END { printf "board firmware, %s tables: flash %d B of 1 MB (target: 512 KB), static RAM %d B (data + bss; stack extra)\n", storage, flash, ram }'
+echo "board firmware, $INTENTMOTION_WEIGHT_STORAGE tables (1 MB of flash; aimed at: 512 KB): $(bash "$root/firmware-example/size.sh" "$elf")"
 
 # A free port (python3), else a random one in 20000..39999.
 free_port() {
