@@ -1,5 +1,5 @@
-//! The siMLPe backbone's forward pass: DCT → fc_in → (+ offset) → 48 blocks, then fc_out on
-//! just what the predictor or the classifier reads.
+//! The siMLPe backbone's forward pass: DCT → fc_in → (+ offset) → `depth` blocks (48 in the
+//! paper), then fc_out on just what the predictor or the classifier reads.
 //!
 //! ```text
 //! window      [50 frames][27]        oldest first
@@ -8,7 +8,7 @@
 //! fc_in (each row)        [50][27]             spare
 //! transpose + offset      [27][50]             feature_major   (columns back in the natural order 0..50;
 //!                                                               offset: intention embedding or 0)
-//! 48 × z += LN(temporal z)  [27][50] → [27][50]  temporal holds temporal(z)
+//! depth × z += LN(temporal z)  [27][50] → [27][50]  temporal holds temporal(z)
 //! ```
 //!
 //! The model then applies fc_out (Linear 27 → 27, over features) to all 50 DCT rows and the
@@ -78,7 +78,7 @@ impl<E: Element> Backbone<E> {
                 *z += o;
             }
         }
-        for block in &self.blocks {
+        for block in self.used_blocks() {
             block.apply_temporal(feature_major, temporal);
             add_layer_norm(feature_major, temporal, &block.alpha, &block.beta);
         }

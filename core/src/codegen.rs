@@ -39,7 +39,7 @@ pub fn write_classifier<E: Element>(out: &mut impl Write, krate: &str, weights: 
 }
 
 fn write_backbone<E: Element>(out: &mut impl Write, krate: &str, backbone: &Backbone<E>) -> fmt::Result {
-    let Backbone { fc_in, blocks, fc_out } = backbone;
+    let Backbone { fc_in, blocks, depth, fc_out } = backbone;
     write!(out, "{krate}::Backbone {{ fc_in: ")?;
     write_linear(out, krate, fc_in)?;
     out.write_str(", blocks: [")?;
@@ -48,7 +48,7 @@ fn write_backbone<E: Element>(out: &mut impl Write, krate: &str, backbone: &Back
         write_matrix(out, krate, temporal)?;
         writeln!(out, ", dc_fine: {dc_fine:?}, alpha: {alpha:?}, beta: {beta:?} }},")?;
     }
-    out.write_str("], fc_out: ")?;
+    write!(out, "], depth: {depth}, fc_out: ")?;
     write_linear(out, krate, fc_out)?;
     out.write_str(" }")
 }

@@ -14,7 +14,8 @@ pub const ONE_SHOT_FRAMES: usize = ROLLOUT_FRAMES;
 pub const JOINTS: usize = 9;
 /// Values per frame: `3 * joint + axis`, metres.
 pub const FEATURES: usize = JOINTS * 3;
-/// Residual temporal blocks of the backbone.
+/// Residual temporal blocks a backbone holds: the paper's depth, and the most a weight file may
+/// have. A model may use fewer (its `depth`, e.g. a shallow classifier); see [`crate::Backbone`].
 pub const BLOCKS: usize = 48;
 /// Intention classes: 0 collaborative, 1 non-collaborative.
 pub const INTENTIONS: usize = 2;

@@ -9,14 +9,15 @@
 //!  4      2     version (2), u16 LE; version 1 (int8 without the DC refinement) is still read for f32
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
-//!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48,
+//!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48
+//!               (the model's depth: 1 to 48),
 //!               intentions 2, head_hidden1 128, head_hidden2 64, rollout_frames 25
 //! 24      4     payload length in bytes, u32 LE
 //! 28      4     CRC-32 (IEEE) of the payload, u32 LE
 //! 32      …     payload: the tensors below, in this order, little-endian, no padding
 //! ```
 //! Payload: `fc_in` matrix, `fc_in` `bias[27]`; (predictor with intention) `embedding[2][27]`;
-//! 48 × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
+//! `blocks` × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
 //! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
 //! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
 //! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements, and a temporal matrix is
@@ -74,6 +75,8 @@ pub struct Header {
     pub storage: Storage,
     /// The frames one forward pass predicts (`frames_out`: 10, or 25 for a one-shot predictor).
     pub horizon: Horizon,
+    /// The backbone's depth (`blocks`: 1 to [`BLOCKS`]).
+    pub depth: usize,
     /// Payload bytes.
     pub payload_len: u32,
     /// CRC-32 of the payload.
@@ -113,6 +116,11 @@ pub enum FormatError {
         /// This build's size.
         expected: u16,
         /// The file's size.
+        found: u16,
+    },
+    /// The file's backbone is deeper than this build's [`BLOCKS`], or has no block.
+    DepthOutOfRange {
+        /// The file's `blocks`.
         found: u16,
     },
     /// The header's payload length is not the number of bytes that follow it.
@@ -170,6 +178,9 @@ impl fmt::Display for FormatError {
             Self::DimensionMismatch { field, expected, found } => {
                 write!(f, "weight file has {field} = {found}; this build is compiled for {expected}")
             }
+            Self::DepthOutOfRange { found } => {
+                write!(f, "weight file has blocks = {found}; a backbone holds 1 to {BLOCKS} blocks")
+            }
             Self::LengthMismatch { header, actual } => {
                 write!(f, "header says {header} payload bytes, the file has {actual}")
             }
@@ -221,11 +232,17 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     };
     let (dims, _) = head.get(8..24).unwrap_or_default().as_chunks::<2>();
     let mut horizon = Horizon::Rollout;
+    let mut depth = BLOCKS;
     for (&(field, expected), &bytes) in DIMS.iter().zip(dims) {
         let found = u16::from_le_bytes(bytes);
         let one_shot = field == "frames_out" && kind != ModelKind::Classifier && usize::from(found) == ONE_SHOT_FRAMES;
         if one_shot {
             horizon = Horizon::OneShot;
+        } else if field == "blocks" {
+            if !(1..=BLOCKS).contains(&usize::from(found)) {
+                return Err(FormatError::DepthOutOfRange { found });
+            }
+            depth = usize::from(found);
         } else if usize::from(found) != expected {
             return Err(FormatError::DimensionMismatch { field, expected: expected as u16, found });
         }
@@ -239,7 +256,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     if computed != checksum {
         return Err(FormatError::ChecksumMismatch { expected: checksum, computed });
     }
-    Ok(Header { kind, storage, horizon, payload_len, checksum })
+    Ok(Header { kind, storage, horizon, depth, payload_len, checksum })
 }
 
 /// Fills `weights` from a predictor weight file (with or without intention embedding).
@@ -262,6 +279,7 @@ pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E
     if !conditioned {
         weights.embedding = [[0.0; FEATURES]; INTENTIONS];
     }
+    weights.backbone.set_depth(header.depth);
     read_payload(bytes, |reader| weights.visit(reader))?;
     Ok(header)
 }
@@ -276,6 +294,7 @@ pub fn read_classifier<E: Element>(bytes: &[u8], weights: &mut ClassifierWeights
         return Err(FormatError::WrongKind { wanted: "classifier", found: header.kind });
     }
     check_storage::<E>(header.storage)?;
+    weights.backbone.set_depth(header.depth);
     read_payload(bytes, |reader| weights.visit(reader))?;
     Ok(header)
 }
@@ -365,7 +384,17 @@ impl<E: Element, const IN: usize, const OUT: usize> Linear<E, IN, OUT> {
 }
 
 impl<E: Element> Backbone<E> {
-    /// The backbone's tensors in file order, with `between` visited right after fc_in.
+    /// Uses the first `depth` blocks and zeroes the others (as [`Backbone::zeroed`] leaves them),
+    /// so weights read from a shallower file compare equal however they were filled before.
+    fn set_depth(&mut self, depth: usize) {
+        self.depth = depth;
+        for block in self.blocks.iter_mut().skip(depth) {
+            *block = Block::zeroed();
+        }
+    }
+
+    /// The backbone's tensors in file order (its `depth` blocks), with `between` visited right
+    /// after fc_in.
     fn visit<V: TensorVisitor>(
         &mut self,
         v: &mut V,
@@ -373,7 +402,7 @@ impl<E: Element> Backbone<E> {
     ) -> Result<(), V::Error> {
         self.fc_in.visit(v)?;
         between(v)?;
-        for Block { temporal, dc_fine, alpha, beta } in &mut self.blocks {
+        for Block { temporal, dc_fine, alpha, beta } in self.used_blocks_mut() {
             temporal.visit(v)?;
             E::visit_dc_fine(dc_fine, v)?;
             v.f32s(alpha)?;
@@ -475,14 +504,18 @@ mod write {
         }
     }
 
-    fn file<E: Element>(kind: ModelKind, horizon: Horizon, payload: &[u8]) -> Vec<u8> {
+    fn file<E: Element>(kind: ModelKind, horizon: Horizon, depth: usize, payload: &[u8]) -> Vec<u8> {
         let mut out = Vec::with_capacity(HEADER_LEN.saturating_add(payload.len()));
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&VERSION.to_le_bytes());
         out.push(kind as u8);
         out.push(E::STORAGE as u8);
         for (field, dim) in DIMS {
-            let dim = if field == "frames_out" { horizon.frames() } else { dim };
+            let dim = match field {
+                "frames_out" => horizon.frames(),
+                "blocks" => depth,
+                _ => dim,
+            };
             out.extend_from_slice(&(dim as u16).to_le_bytes());
         }
         out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
@@ -503,7 +536,7 @@ mod write {
         pub fn to_weight_file(&self) -> Vec<u8> {
             // The visitor walk takes `&mut`; the writer only reads, so it walks a copy.
             let mut copy = Box::new(self.clone());
-            file::<E>(self.kind(), self.horizon, &payload(|w| copy.visit(w)))
+            file::<E>(self.kind(), self.horizon, self.backbone.depth, &payload(|w| copy.visit(w)))
         }
     }
 
@@ -511,7 +544,7 @@ mod write {
         /// The weight file of this classifier.
         pub fn to_weight_file(&self) -> Vec<u8> {
             let mut copy = Box::new(self.clone());
-            file::<E>(ModelKind::Classifier, Horizon::Rollout, &payload(|w| copy.visit(w)))
+            file::<E>(ModelKind::Classifier, Horizon::Rollout, self.backbone.depth, &payload(|w| copy.visit(w)))
         }
     }
 }
@@ -624,6 +657,9 @@ mod tests {
         }
     }
 
+    /// Bytes of one block in an f32 file: the temporal matrix, alpha and beta.
+    const F32_BLOCK_BYTES: usize = (FRAMES_IN * FRAMES_IN + 2 * FEATURES) * 4;
+
     #[test]
     fn every_bit_flip_in_the_header_is_its_exact_error() {
         let mut f = Fixture::new();
@@ -646,6 +682,11 @@ mod tests {
                     6 => FormatError::UnknownKind { found: flipped },
                     7 if flipped == 1 => FormatError::WrongStorage { wanted: Storage::F32, found: Storage::Int8 },
                     7 => FormatError::UnknownStorage { found: flipped },
+                    // A shallower depth is valid: the blocks it leaves out are trailing bytes.
+                    14..16 => match usize::from(u16_at(14)) {
+                        found @ 1..=BLOCKS => FormatError::TrailingBytes { count: (BLOCKS - found) * F32_BLOCK_BYTES },
+                        _ => FormatError::DepthOutOfRange { found: u16_at(14) },
+                    },
                     8..24 => {
                         let (field, expected) = DIMS[(byte - 8) / 2];
                         let found = u16_at(8 + (byte - 8) / 2 * 2);
@@ -707,8 +748,13 @@ mod tests {
         assert!(read_predictor(&int8, &mut *q).is_ok());
 
         let mut wrong_dims = f.file.clone();
-        wrong_dims[14..16].copy_from_slice(&60u16.to_le_bytes()); // blocks
-        f.rejects(&wrong_dims, FormatError::DimensionMismatch { field: "blocks", expected: 48, found: 60 });
+        wrong_dims[10..12].copy_from_slice(&60u16.to_le_bytes()); // frames_out
+        f.rejects(&wrong_dims, FormatError::DimensionMismatch { field: "frames_out", expected: 10, found: 60 });
+        for depth in [0u16, 49] {
+            let mut wrong_depth = f.file.clone();
+            wrong_depth[14..16].copy_from_slice(&depth.to_le_bytes()); // blocks
+            f.rejects(&wrong_depth, FormatError::DepthOutOfRange { found: depth });
+        }
     }
 
     #[test]
@@ -773,6 +819,27 @@ mod tests {
     }
 
     #[test]
+    fn a_shallow_backbone_round_trips_with_only_its_blocks_in_the_file() {
+        let deep = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
+        let mut shallow = Box::new(ClassifierWeights::<f32>::zeroed());
+        shallow.backbone.depth = 12;
+        let bytes = classifier(&mut *shallow);
+        assert_eq!(u16::from_le_bytes([bytes[14], bytes[15]]), 12);
+        assert_eq!(deep.len() - bytes.len(), 36 * F32_BLOCK_BYTES);
+        // read into weights that held a deeper model: the left-out blocks are zeroed again
+        let mut back = Box::new(ClassifierWeights::<f32>::zeroed());
+        back.visit(&mut Fill(3)).unwrap();
+        assert_eq!(read_classifier(&bytes, &mut *back).unwrap().depth, 12);
+        assert!(*back == *shallow);
+        assert_eq!(back.parameters(), ClassifierWeights::<f32>::PARAMETERS - 36 * (FRAMES_IN * FRAMES_IN + 104));
+        // and int8, through quantization
+        let q = shallow.quantize();
+        let mut q_back = Box::new(ClassifierWeights::<i8>::zeroed());
+        assert_eq!(read_classifier(&q.to_weight_file(), &mut *q_back).unwrap().depth, 12);
+        assert!(*q_back == q);
+    }
+
+    #[test]
     fn trailing_bytes_are_counted() {
         let mut f = Fixture::new();
         for count in [1, 3, 4, 1_000] {
@@ -802,7 +869,8 @@ mod tests {
             (FormatError::UnsupportedVersion { found: 9 }, "version 9"),
             (FormatError::UnknownKind { found: 7 }, "kind 7"),
             (FormatError::UnknownStorage { found: 8 }, "storage 8"),
-            (FormatError::DimensionMismatch { field: "blocks", expected: 48, found: 12 }, "blocks = 12"),
+            (FormatError::DimensionMismatch { field: "features", expected: 27, found: 12 }, "features = 12"),
+            (FormatError::DepthOutOfRange { found: 60 }, "blocks = 60; a backbone holds 1 to 48"),
             (FormatError::LengthMismatch { header: 10, actual: 11 }, "10 payload bytes, the file has 11"),
             (FormatError::ChecksumMismatch { expected: 1, computed: 2 }, "0x00000001"),
             (FormatError::WrongKind { wanted: "classifier", found: ModelKind::Predictor }, "classifier"),

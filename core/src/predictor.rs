@@ -117,6 +117,8 @@ pub(crate) fn rollout(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dims::BLOCKS;
+    use crate::weights::Block;
 
     /// A predictor whose every layer does something: deterministic small weights.
     fn busy(horizon: Horizon) -> Box<PredictorWeights<f32>> {
@@ -145,6 +147,23 @@ mod tests {
 
     /// A one-shot model's 25 frames are one forward pass, and its first 10 equal its 10-frame
     /// forward bit for bit; a 10-frame model's rollout is 3 forwards.
+    /// A backbone runs its first `depth` blocks only: whatever the blocks beyond hold, its output
+    /// is the output of the same weights with those blocks zeroed (a zero block is the identity).
+    #[test]
+    fn a_shallow_backbone_runs_only_its_blocks() {
+        let (w, mut scratch) = (window(), Box::new(Scratch::new()));
+        let deep = busy(Horizon::Rollout);
+        let deep_out = deep.forward(&w, Intention::Collaborative, &mut scratch);
+        let mut shallow = deep.clone();
+        shallow.backbone.depth = 2;
+        let shallow_out = shallow.forward(&w, Intention::Collaborative, &mut scratch);
+        assert_ne!(shallow_out, deep_out, "block 2 of the busy predictor does something");
+        assert_eq!(shallow.parameters(), deep.parameters() - 46 * (FRAMES_IN * FRAMES_IN + FRAMES_IN + 2 * FEATURES));
+        shallow.backbone.blocks[2] = Block::zeroed();
+        shallow.backbone.depth = BLOCKS;
+        assert_eq!(shallow.forward(&w, Intention::Collaborative, &mut scratch), shallow_out);
+    }
+
     #[test]
     fn one_shot_and_rollout_horizons() {
         let (w, mut scratch) = (window(), Box::new(RolloutScratch::new()));

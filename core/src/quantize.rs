@@ -66,15 +66,19 @@ impl<const IN: usize, const OUT: usize> Linear<f32, IN, OUT> {
 }
 
 impl Backbone<f32> {
-    /// Every matrix quantized; LayerNorm parameters and biases unchanged.
+    /// Every used matrix quantized (unused blocks stay zeroed); LayerNorm parameters and biases unchanged.
     pub fn quantize(&self) -> Backbone<i8> {
         Backbone {
             fc_in: self.fc_in.quantize(),
-            blocks: self.blocks.each_ref().map(|b| {
-                let temporal = b.temporal.quantize();
-                let dc_fine = dc_refinement(&b.temporal, &temporal);
-                Block { temporal, dc_fine, alpha: b.alpha, beta: b.beta }
+            blocks: core::array::from_fn(|i| match self.used_blocks().get(i) {
+                Some(b) => {
+                    let temporal = b.temporal.quantize();
+                    let dc_fine = dc_refinement(&b.temporal, &temporal);
+                    Block { temporal, dc_fine, alpha: b.alpha, beta: b.beta }
+                }
+                None => Block::zeroed(),
             }),
+            depth: self.depth,
             fc_out: self.fc_out.quantize(),
         }
     }

@@ -28,12 +28,19 @@ pub struct Block<E: Element> {
 }
 
 /// The siMLPe backbone shared by the predictor and the classifier.
+///
+/// It runs its first `depth` blocks (48 in the paper; a shallow classifier runs fewer and is
+/// that much cheaper). The storage is fixed at [`BLOCKS`], so every model has one type whatever
+/// its depth; the unused blocks are [`Block::zeroed`] (a zero block is the identity, `z + LN(0) = z`,
+/// but it is skipped, not run).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Backbone<E: Element> {
     /// Linear 27→27 applied to each of the 50 DCT rows.
     pub fc_in: Linear<E, FEATURES, FEATURES>,
-    /// The 48 residual blocks.
+    /// The residual blocks; `blocks[..depth]` are used, the rest are zeroed.
     pub blocks: [Block<E>; BLOCKS],
+    /// Blocks in use, `1..=BLOCKS` (the weight file's `blocks`).
+    pub depth: usize,
     /// Linear 27→27 applied to each of the 50 DCT rows after the blocks.
     pub fc_out: Linear<E, FEATURES, FEATURES>,
 }
@@ -111,14 +118,41 @@ impl<E: Element> Block<E> {
 }
 
 impl<E: Element> Backbone<E> {
-    /// All layers zero (LayerNorm identity): predicts "the last frame repeated".
+    /// All layers zero (LayerNorm identity), the paper's 48 blocks: predicts "the last frame repeated".
     pub fn zeroed() -> Self {
-        Self { fc_in: Linear::zeroed(), blocks: core::array::from_fn(|_| Block::zeroed()), fc_out: Linear::zeroed() }
+        Self {
+            fc_in: Linear::zeroed(),
+            blocks: core::array::from_fn(|_| Block::zeroed()),
+            depth: BLOCKS,
+            fc_out: Linear::zeroed(),
+        }
     }
 
-    /// Trainable parameters, counting the 48 × 50 inert temporal biases of the reference model.
-    pub const PARAMETERS: usize =
-        2 * (FEATURES * FEATURES + FEATURES) + BLOCKS * (FRAMES_IN * FRAMES_IN + FRAMES_IN + 2 * FEATURES);
+    /// The blocks in use: `blocks[..depth]` (all of them if `depth` is beyond [`BLOCKS`]).
+    pub fn used_blocks(&self) -> &[Block<E>] {
+        self.blocks.get(..self.depth.min(BLOCKS)).unwrap_or_default()
+    }
+
+    /// The blocks in use, mutable (see [`Backbone::used_blocks`]).
+    pub fn used_blocks_mut(&mut self) -> &mut [Block<E>] {
+        let depth = self.depth.min(BLOCKS);
+        self.blocks.get_mut(..depth).unwrap_or_default()
+    }
+
+    /// Trainable parameters at the paper's 48 blocks, counting the 48 × 50 inert temporal biases
+    /// of the reference model.
+    pub const PARAMETERS: usize = Self::parameters_at(BLOCKS);
+
+    /// Trainable parameters with `depth` blocks (inert temporal biases counted).
+    pub const fn parameters_at(depth: usize) -> usize {
+        const PER_BLOCK: usize = FRAMES_IN * FRAMES_IN + FRAMES_IN + 2 * FEATURES;
+        (2 * (FEATURES * FEATURES + FEATURES)).saturating_add(depth.saturating_mul(PER_BLOCK))
+    }
+
+    /// Trainable parameters of this backbone (see [`Backbone::parameters_at`]).
+    pub const fn parameters(&self) -> usize {
+        Self::parameters_at(self.depth)
+    }
 }
 
 impl<E: Element> PredictorWeights<E> {
@@ -135,9 +169,10 @@ impl<E: Element> PredictorWeights<E> {
     /// Parameters of the IntentMotion predictor: 126,558.
     pub const PARAMETERS_CONDITIONED: usize = Backbone::<E>::PARAMETERS + INTENTIONS * FEATURES;
 
-    /// Parameters of the reference model: 126,558 with the embedding, 126,504 without.
+    /// Parameters of the reference model: 126,558 with the embedding, 126,504 without (48 blocks).
     pub fn parameters(&self) -> usize {
-        if self.conditioned { Self::PARAMETERS_CONDITIONED } else { Backbone::<E>::PARAMETERS }
+        let embedding = if self.conditioned { INTENTIONS * FEATURES } else { 0 };
+        self.backbone.parameters().saturating_add(embedding)
     }
 }
 
@@ -160,6 +195,11 @@ impl<E: Element> ClassifierWeights<E> {
         }
     }
 
-    /// Parameters of the reference model: 138,474.
+    /// Parameters of the reference model: 138,474 (48 blocks).
     pub const PARAMETERS: usize = Backbone::<E>::PARAMETERS + Head::<E>::PARAMETERS;
+
+    /// Parameters of this classifier, at its depth.
+    pub const fn parameters(&self) -> usize {
+        self.backbone.parameters().saturating_add(Head::<E>::PARAMETERS)
+    }
 }

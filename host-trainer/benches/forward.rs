@@ -36,11 +36,11 @@ fn bench(c: &mut Criterion) {
         |name: &str| pth::read_state_dict(&shared().join("checkpoints").join(name)).ok().and_then(|sd| import(sd).ok());
     let predictor = match checkpoint("best_model.pth") {
         Some(ImportedModel::Predictor(w)) => w,
-        _ => init::predictor(888, true),
+        _ => init::predictor(888, true, intentmotion_core::BLOCKS),
     };
     let classifier = match checkpoint("classifier_best.pth") {
         Some(ImportedModel::Classifier(w)) => w,
-        _ => init::classifier(888),
+        _ => init::classifier(888, intentmotion_core::BLOCKS),
     };
     let window = window();
     let mut scratch = Box::new(Scratch::new());

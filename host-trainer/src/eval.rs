@@ -339,7 +339,7 @@ mod tests {
             t.end_effector.truncate(86);
             t.intention.truncate(86);
         }
-        let mut classifier = crate::init::classifier(5);
+        let mut classifier = crate::init::classifier(5, intentmotion_core::BLOCKS);
         // siMLPe's initial fc_out is near zero, which makes every window's logits the same.
         for (i, row) in classifier.backbone.fc_out.matrix.weight.iter_mut().enumerate() {
             row[i] = 1.0;

@@ -15,10 +15,12 @@ use rand_distr::StandardNormal;
 /// Gain of siMLPe's Xavier init of the temporal layers and fc_out.
 const XAVIER_GAIN: f64 = 1e-8;
 
-/// A freshly initialised predictor (with or without intention embedding).
-pub fn predictor(seed: u64, conditioned: bool) -> Box<PredictorWeights<f32>> {
+/// A freshly initialised predictor (with or without intention embedding) of `depth` blocks (the
+/// paper's: [`intentmotion_core::BLOCKS`]).
+pub fn predictor(seed: u64, conditioned: bool, depth: usize) -> Box<PredictorWeights<f32>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut weights = Box::new(PredictorWeights::zeroed(conditioned));
+    weights.backbone.depth = depth;
     init_backbone(&mut rng, &mut weights.backbone);
     if conditioned {
         for v in weights.embedding.as_flattened_mut() {
@@ -28,10 +30,11 @@ pub fn predictor(seed: u64, conditioned: bool) -> Box<PredictorWeights<f32>> {
     weights
 }
 
-/// A freshly initialised classifier.
-pub fn classifier(seed: u64) -> Box<ClassifierWeights<f32>> {
+/// A freshly initialised classifier of `depth` blocks (see [`predictor`]).
+pub fn classifier(seed: u64, depth: usize) -> Box<ClassifierWeights<f32>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut weights = Box::new(ClassifierWeights::zeroed());
+    weights.backbone.depth = depth;
     init_backbone(&mut rng, &mut weights.backbone);
     pytorch_default(&mut rng, &mut weights.head.hidden1);
     pytorch_default(&mut rng, &mut weights.head.hidden2);
@@ -41,7 +44,7 @@ pub fn classifier(seed: u64) -> Box<ClassifierWeights<f32>> {
 
 fn init_backbone(rng: &mut ChaCha8Rng, backbone: &mut intentmotion_core::Backbone<f32>) {
     pytorch_default(rng, &mut backbone.fc_in);
-    for block in &mut backbone.blocks {
+    for block in backbone.used_blocks_mut() {
         xavier(rng, &mut block.temporal);
     }
     xavier(rng, &mut backbone.fc_out.matrix);

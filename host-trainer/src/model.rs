@@ -80,7 +80,7 @@ pub struct Block {
 pub struct Backbone {
     /// 27 → 27 over the features.
     pub fc_in: Linear,
-    /// The 48 blocks.
+    /// The blocks (48 in the paper; core's `Backbone::depth`).
     pub blocks: Vec<Block>,
     /// 27 → 27 over the features.
     pub fc_out: Linear,
@@ -103,7 +103,7 @@ fn idct_cols(horizon: Horizon) -> &'static [f32] {
 impl Backbone {
     fn from_core(b: &CoreBackbone<f32>, horizon: Horizon, dev: &Device) -> Result<Self> {
         let blocks = b
-            .blocks
+            .used_blocks()
             .iter()
             .map(|block| {
                 Ok(Block {
@@ -132,7 +132,8 @@ impl Backbone {
     fn to_core(&self, b: &mut CoreBackbone<f32>) -> Result<()> {
         self.fc_in.to_core(&mut b.fc_in)?;
         self.fc_out.to_core(&mut b.fc_out)?;
-        for (ours, theirs) in self.blocks.iter().zip(b.blocks.iter_mut()) {
+        b.depth = self.blocks.len();
+        for (ours, theirs) in self.blocks.iter().zip(b.used_blocks_mut()) {
             copy_into(&ours.temporal, theirs.temporal.weight.as_flattened_mut())?;
             let mut norm = [[0.0f32; FEATURES]; 2];
             copy_into(&ours.norm, norm.as_flattened_mut())?;

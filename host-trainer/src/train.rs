@@ -84,6 +84,9 @@ pub struct TrainConfig {
     /// windows. [`Horizon::Rollout`] (10, the paper) for a classifier. [`train_predictor`] builds
     /// the model and windows with it; [`train`] takes the horizon of the network it is given.
     pub horizon: Horizon,
+    /// Blocks of a freshly initialised model's backbone (48, the paper); fine-tuning keeps the
+    /// depth of the model it starts from.
+    pub blocks: usize,
 }
 
 impl Default for TrainConfig {
@@ -102,6 +105,7 @@ impl Default for TrainConfig {
             class_weighting: ClassWeighting::None,
             threads: 2,
             horizon: Horizon::Rollout,
+            blocks: intentmotion_core::BLOCKS,
         }
     }
 }
@@ -748,8 +752,9 @@ pub fn train(
     Ok(history)
 }
 
-/// A freshly initialised predictor ([`crate::init`]) of `horizon`, or `init` (fine-tuning; a fresh
-/// embedding is added when fine-tuning a siMLPe model into a conditioned one).
+/// A freshly initialised predictor ([`crate::init`]) of `horizon` with `depth` blocks, or `init`
+/// (fine-tuning, at its own depth; a fresh embedding is added when fine-tuning a siMLPe model into
+/// a conditioned one).
 ///
 /// # Errors
 /// `init` of another horizon ([`TrainError::InitHorizon`]), or candle's.
@@ -757,6 +762,7 @@ pub fn predictor_model(
     seed: u64,
     conditioned: bool,
     horizon: Horizon,
+    depth: usize,
     init: Option<&PredictorWeights<f32>>,
 ) -> Result<Predictor, TrainError> {
     let fresh;
@@ -764,7 +770,7 @@ pub fn predictor_model(
         Some(w) if w.horizon != horizon => return Err(TrainError::InitHorizon { init: w.horizon, requested: horizon }),
         Some(w) => w,
         None => {
-            let mut w = crate::init::predictor(seed, conditioned);
+            let mut w = crate::init::predictor(seed, conditioned, depth);
             w.horizon = horizon;
             fresh = w;
             &fresh
@@ -775,20 +781,24 @@ pub fn predictor_model(
         p.embedding = None;
     } else if p.embedding.is_none() {
         // Fine-tuning a siMLPe model into IntentMotion: a fresh embedding.
-        let w = crate::init::predictor(seed, true);
+        let w = crate::init::predictor(seed, true, p.backbone.blocks.len());
         p.embedding = Some(Var::from_slice(w.embedding.as_flattened(), (INTENTIONS, FEATURES), &Device::Cpu)?);
     }
     Ok(p)
 }
 
-/// A freshly initialised classifier (or `init`).
+/// A freshly initialised classifier with `depth` blocks (or `init`, at its own depth).
 ///
 /// # Errors
 /// candle's.
-pub fn classifier_model(seed: u64, init: Option<&ClassifierWeights<f32>>) -> candle_core::Result<Classifier> {
+pub fn classifier_model(
+    seed: u64,
+    depth: usize,
+    init: Option<&ClassifierWeights<f32>>,
+) -> candle_core::Result<Classifier> {
     match init {
         Some(w) => Classifier::from_weights(w, &Device::Cpu),
-        None => Classifier::from_weights(&crate::init::classifier(seed), &Device::Cpu),
+        None => Classifier::from_weights(&crate::init::classifier(seed, depth), &Device::Cpu),
     }
 }
 
@@ -820,7 +830,7 @@ pub fn train_predictor(
     quiet: bool,
 ) -> Result<Trained<PredictorWeights<f32>>, TrainError> {
     // The clone shares the parameters (`Var`s are shared handles) and so sees the updates.
-    let model = predictor_model(cfg.seed, conditioned, cfg.horizon, init)?;
+    let model = predictor_model(cfg.seed, conditioned, cfg.horizon, cfg.blocks, init)?;
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::train(cfg.horizon) });
     let history = train(&Net::Predictor(model.clone()), &windows, cfg, order, quiet)?;
     Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
@@ -846,7 +856,7 @@ pub fn train_classifier(
     if let Some(class) = windows.class_counts().iter().position(|&count| count == 0).filter(|_| !windows.is_empty()) {
         return Err(TrainError::MissingClass { class, windows: windows.len() });
     }
-    let model = classifier_model(cfg.seed, init)?;
+    let model = classifier_model(cfg.seed, cfg.blocks, init)?;
     let history = train(&Net::Classifier(model.clone()), &windows, cfg, order, quiet)?;
     Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
 }

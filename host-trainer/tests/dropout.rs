@@ -10,7 +10,7 @@ use intentmotion_trainer::init;
 #[test]
 fn without_losses_the_stream_reproduces_eval() {
     let data = generate(SyntheticConfig { trials: 2, folds: 1, ..SyntheticConfig::default() });
-    let predictor = init::predictor(5, true);
+    let predictor = init::predictor(5, true, intentmotion_core::BLOCKS);
     let cfg = EvalConfig { threads: 1, keep_trajectories: 0, ..EvalConfig::default() };
     let eval = evaluate(&data.trials, Models { predictor: Some(&predictor), classifier: None }, &cfg).unwrap();
     let clean = evaluate_dropout(&data.trials, &predictor, Dropout::NONE, 1, RIGHT_WRIST).unwrap();
@@ -22,7 +22,7 @@ fn without_losses_the_stream_reproduces_eval() {
 #[test]
 fn losses_reach_the_model_and_long_gaps_cost_readiness() {
     let data = generate(SyntheticConfig { trials: 2, folds: 1, ..SyntheticConfig::default() });
-    let predictor = init::predictor(5, true);
+    let predictor = init::predictor(5, true, intentmotion_core::BLOCKS);
     let run = |d: Dropout| evaluate_dropout(&data.trials, &predictor, d, 1, RIGHT_WRIST).unwrap();
     let clean = run(Dropout::NONE);
     let lossy = run(Dropout { joint_rate: 0.2, ..Dropout::NONE });

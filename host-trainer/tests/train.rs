@@ -26,7 +26,7 @@ fn randomise(values: &mut [f32], rng: &mut ChaCha8Rng, centre: f32, spread: f32)
 fn random_backbone(b: &mut intentmotion_core::Backbone<f32>, rng: &mut ChaCha8Rng) {
     randomise(b.fc_in.matrix.weight.as_flattened_mut(), rng, 0.0, 0.3);
     randomise(&mut b.fc_in.bias, rng, 0.0, 0.1);
-    for block in &mut b.blocks {
+    for block in b.used_blocks_mut() {
         randomise(block.temporal.weight.as_flattened_mut(), rng, 0.0, 0.15);
         randomise(&mut block.alpha, rng, 0.0, 0.02);
         randomise(&mut block.beta, rng, 0.0, 0.02);
@@ -106,8 +106,20 @@ fn one_shot_predictor_forward_matches_core_rollout() {
 
 #[test]
 fn classifier_forward_matches_core() {
+    check_classifier_forward(intentmotion_core::BLOCKS);
+}
+
+/// A shallow classifier (12 of the 48 blocks) trains as a 12-block network and converts back
+/// with its depth.
+#[test]
+fn shallow_classifier_forward_matches_core() {
+    check_classifier_forward(12);
+}
+
+fn check_classifier_forward(depth: usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let mut weights = Box::new(ClassifierWeights::<f32>::zeroed());
+    weights.backbone.depth = depth;
     random_backbone(&mut weights.backbone, &mut rng);
     let head = &mut weights.head;
     randomise(head.hidden1.matrix.weight.as_flattened_mut(), &mut rng, 0.0, 0.3);
@@ -117,6 +129,7 @@ fn classifier_forward_matches_core() {
     randomise(head.logits.matrix.weight.as_flattened_mut(), &mut rng, 0.0, 0.2);
     randomise(&mut head.logits.bias, &mut rng, 0.0, 0.1);
     let model = Classifier::from_weights(&weights, &Device::Cpu).unwrap();
+    assert_eq!(model.backbone.blocks.len(), depth);
     let inputs = test_windows(6);
     let (logits, motion) = model.forward(&batch_tensor(&inputs)).unwrap();
     let logits = logits.flatten_all().unwrap().to_vec1::<f32>().unwrap();
@@ -129,7 +142,7 @@ fn classifier_forward_matches_core() {
         core_motion.extend(frames.as_flattened());
     }
     let (worst_logit, worst_motion) = (max_abs(&logits, &core_logits), max_abs(&motion, &core_motion));
-    println!("classifier: max |candle − core| logits {worst_logit:e}, motion {worst_motion:e} m");
+    println!("classifier, {depth} blocks: max |candle − core| logits {worst_logit:e}, motion {worst_motion:e} m");
     assert!(worst_logit < 1e-5 && worst_motion < 1e-5);
     assert_eq!(*model.to_weights().unwrap(), *weights);
 }
@@ -378,7 +391,7 @@ fn one_shot_training_predicts_25_frames_and_keeps_its_horizon() {
     let err = train_classifier(&data.trials, 20, None, &cfg, BatchOrder::Seeded, true).err();
     assert!(matches!(err, Some(TrainError::OneShotClassifier)), "{err:?}");
     // 60-frame windows do not fit a one-shot network.
-    let model = predictor_model(1, true, Horizon::OneShot, None).unwrap();
+    let model = predictor_model(1, true, Horizon::OneShot, intentmotion_core::BLOCKS, None).unwrap();
     let w60 = windows(&data.trials, WindowSpec { stride: 20, ..WindowSpec::TRAIN });
     let err = train(&Net::Predictor(model), &w60, &cfg, BatchOrder::Seeded, true).err();
     assert!(matches!(err, Some(TrainError::WindowsDoNotFit { target: 10, horizon: Horizon::OneShot })), "{err:?}");

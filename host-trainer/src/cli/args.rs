@@ -29,6 +29,10 @@ pub struct DataArgs {
     /// Hold this fold out (train: on the others; eval: on it).
     #[arg(long)]
     pub test_fold: Option<usize>,
+    /// Leave these folds out altogether (comma-separated), e.g. `--exclude-folds 9 --test-fold 8`
+    /// to cross-validate inside folds 0–8 without ever reading the final test fold 9.
+    #[arg(long, value_delimiter = ',', value_name = "FOLDS")]
+    pub exclude_folds: Vec<usize>,
 }
 
 /// What to evaluate and where the report goes.
@@ -89,6 +93,11 @@ pub struct RecipeArgs {
     /// horizon of the --init file, which fine-tuning keeps.
     #[arg(long, value_name = "FRAMES", value_parser = parse_horizon)]
     pub horizon: Option<Horizon>,
+    /// Residual blocks of the fresh model's backbone, 1 to 48 (the paper's 48). A shallower
+    /// classifier costs the microcontroller proportionally fewer cycles. Fine-tuning keeps the
+    /// depth of the --init file.
+    #[arg(long, default_value_t = intentmotion_core::BLOCKS, value_parser = parse_blocks, conflicts_with = "init")]
+    pub blocks: usize,
     /// Predictor recipe: `full` (embedding + all losses) or `simlpe` (no embedding, L_re + L_v).
     #[arg(long, value_enum, default_value_t = Recipe::Full)]
     pub recipe: Recipe,
@@ -179,6 +188,15 @@ pub enum ClassWeights {
 }
 
 /// A joint index in the 9-joint order.
+/// `--blocks`: 1 to [`intentmotion_core::BLOCKS`].
+pub fn parse_blocks(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=intentmotion_core::BLOCKS).contains(&n) => Ok(n),
+        _ => Err(format!("blocks must be 1..={}, not {s:?}", intentmotion_core::BLOCKS)),
+    }
+}
+
+/// `--hand`: a joint index `0..9`.
 pub fn parse_joint(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(j) if j < intentmotion_core::JOINTS => Ok(j),
@@ -235,6 +253,7 @@ impl RecipeArgs {
             },
             threads: self.threads,
             horizon: self.horizon.unwrap_or(Horizon::Rollout),
+            blocks: self.blocks,
         }
     }
 

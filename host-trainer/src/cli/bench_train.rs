@@ -1,6 +1,6 @@
 //! `intentmotion bench-train`: training speed, iterations/s and the projected 5000-iteration time.
 
-use intentmotion_core::Horizon;
+use intentmotion_core::{BLOCKS, Horizon};
 use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows};
 use intentmotion_trainer::train::{BatchOrder, Net, TrainConfig, classifier_model, predictor_model, train};
 
@@ -29,9 +29,9 @@ pub fn run(args: &Args) -> CliResult {
     let data = generate(SyntheticConfig::default());
     let windows = windows(&data.trials, WindowSpec::TRAIN);
     let net = if classifier {
-        Net::Classifier(classifier_model(888, None)?)
+        Net::Classifier(classifier_model(888, BLOCKS, None)?)
     } else {
-        Net::Predictor(predictor_model(888, true, Horizon::Rollout, None)?)
+        Net::Predictor(predictor_model(888, true, Horizon::Rollout, BLOCKS, None)?)
     };
     let warm = TrainConfig { iters: 2, batch, threads, ..TrainConfig::default() };
     train(&net, &windows, &warm, BatchOrder::Seeded, true)?;

@@ -6,8 +6,19 @@ use intentmotion_trainer::data::{
 
 use super::args::{DataArgs, Format};
 
-/// The dataset of `args`, and a line describing it for stderr.
+/// The dataset of `args` without its `--exclude-folds`, and a line describing it for stderr.
 pub fn load_data(args: &DataArgs) -> Result<(Dataset, String), Box<dyn std::error::Error>> {
+    let (mut dataset, mut line) = read_data(args)?;
+    if !args.exclude_folds.is_empty() {
+        let before = dataset.trials.len();
+        dataset.trials.retain(|t| !args.exclude_folds.contains(&t.fold));
+        let folds: Vec<String> = args.exclude_folds.iter().map(usize::to_string).collect();
+        line.push_str(&format!("; folds {} left out ({} trials)", folds.join(","), before - dataset.trials.len()));
+    }
+    Ok((dataset, line))
+}
+
+fn read_data(args: &DataArgs) -> Result<(Dataset, String), Box<dyn std::error::Error>> {
     let Some(dir) = &args.data else {
         let cfg = SyntheticConfig { trials: args.synthetic_trials, ..SyntheticConfig::default() };
         return Ok((generate(cfg), format!("synthetic: {} trials in {} folds", cfg.trials, cfg.folds)));

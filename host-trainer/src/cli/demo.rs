@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use intentmotion_core::{ClassifierWeights, FRAMES_IN, FRAMES_OUT, Intention, Scratch, Window};
+use intentmotion_core::{FRAMES_IN, FRAMES_OUT, Intention, Scratch, Window};
 use intentmotion_trainer::data::{SyntheticConfig, Trial, generate};
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::loss::LossConfig;
@@ -65,11 +65,11 @@ pub fn run(args: &Args) -> CliResult {
         &[("predictor".to_string(), &predictor.history), ("classifier".to_string(), &classifier.history)],
     )?;
     let models = Models { predictor: Some(&predictor.weights), classifier: Some(&classifier.weights) };
-    let (p, parameters) = (&predictor.weights, ClassifierWeights::<f32>::PARAMETERS);
+    let (p, parameters) = (&predictor.weights, classifier.weights.parameters());
     let ctx = ReportContext {
         models: serde_json::json!({
-            "predictor": model_info(&p_path, predictor_kind(p), p.parameters(), "f32", p.horizon.frames()),
-            "classifier": model_info(&c_path, "classifier", parameters, "f32", FRAMES_OUT),
+            "predictor": model_info(&p_path, predictor_kind(p), (p.parameters(), p.backbone.depth), "f32", p.horizon.frames()),
+            "classifier": model_info(&c_path, "classifier", (parameters, classifier.weights.backbone.depth), "f32", FRAMES_OUT),
         }),
         data: format!("synthetic: {} trials, test fold {TEST_FOLD}", args.trials),
         test_fold: Some(TEST_FOLD),

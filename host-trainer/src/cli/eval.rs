@@ -2,7 +2,7 @@
 //! forward pass for a one-shot predictor), and the baselines. The report and the table's first
 //! line say which.
 
-use intentmotion_core::{ClassifierWeights, FRAMES_OUT};
+use intentmotion_core::FRAMES_OUT;
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 use intentmotion_trainer::plot;
@@ -47,11 +47,16 @@ pub fn run(args: &Args) -> CliResult {
     let mut info = serde_json::Map::new();
     if let (Some(path), Some(p)) = (&eval.weights, &predictor) {
         let frames = p.horizon.frames();
-        info.insert("predictor".into(), model_info(path, predictor_kind(p), p.parameters(), storage, frames));
+        info.insert(
+            "predictor".into(),
+            model_info(path, predictor_kind(p), (p.parameters(), p.backbone.depth), storage, frames),
+        );
     }
-    if let (Some(path), Some(_)) = (&eval.classifier, &classifier) {
-        let parameters = ClassifierWeights::<f32>::PARAMETERS;
-        info.insert("classifier".into(), model_info(path, "classifier", parameters, storage, FRAMES_OUT));
+    if let (Some(path), Some(c)) = (&eval.classifier, &classifier) {
+        info.insert(
+            "classifier".into(),
+            model_info(path, "classifier", (c.parameters(), c.backbone.depth), storage, FRAMES_OUT),
+        );
     }
     let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: eval.hand };
     let table = report::markdown(&folds, predictor.as_ref().map(|p| p.horizon));

@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use intentmotion_core::ClassifierWeights;
 use intentmotion_trainer::import::{ImportedModel, import};
 use intentmotion_trainer::pth;
 
@@ -25,9 +24,7 @@ pub fn run(args: &Args) -> CliResult {
     let state_dict = pth::read_state_dict(checkpoint)?;
     let (bytes, what, params) = match import(state_dict).map_err(|e| format!("{}: {e}", checkpoint.display()))? {
         ImportedModel::Predictor(w) => (w.to_weight_file(), format!("{:?}", w.kind()), w.parameters()),
-        ImportedModel::Classifier(w) => {
-            (w.to_weight_file(), "Classifier".to_string(), ClassifierWeights::<f32>::PARAMETERS)
-        }
+        ImportedModel::Classifier(w) => (w.to_weight_file(), "Classifier".to_string(), w.parameters()),
     };
     write_file(output, &bytes)?;
     eprintln!("{}: {what}, {params} parameters → {} ({} bytes)", checkpoint.display(), output.display(), bytes.len());

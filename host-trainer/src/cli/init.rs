@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::ValueEnum;
+use intentmotion_core::BLOCKS;
 use intentmotion_trainer::init;
 
 use super::CliResult;
@@ -36,9 +37,9 @@ enum InitKind {
 /// Writes the seeded model of `--kind`.
 pub fn run(args: &Args) -> CliResult {
     let bytes = match args.kind {
-        InitKind::Predictor => init::predictor(args.seed, true).to_weight_file(),
-        InitKind::PredictorNoIntention => init::predictor(args.seed, false).to_weight_file(),
-        InitKind::Classifier => init::classifier(args.seed).to_weight_file(),
+        InitKind::Predictor => init::predictor(args.seed, true, BLOCKS).to_weight_file(),
+        InitKind::PredictorNoIntention => init::predictor(args.seed, false, BLOCKS).to_weight_file(),
+        InitKind::Classifier => init::classifier(args.seed, BLOCKS).to_weight_file(),
     };
     write_file(&args.output, &bytes)
 }

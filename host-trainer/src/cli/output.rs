@@ -17,13 +17,13 @@ pub fn join(values: &[f32]) -> String {
     values.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",")
 }
 
-/// `{"file", "kind", "parameters", "storage", "frames_per_forward"}` of a loaded model
+/// `{"file", "kind", "parameters", "blocks", "storage", "frames_per_forward"}` of a loaded model
 /// (`frames_per_forward`: 10, or 25 for a one-shot predictor, whose 25-frame prediction is one
 /// forward pass).
 pub fn model_info(
     path: &Path,
     kind: &str,
-    parameters: usize,
+    (parameters, blocks): (usize, usize),
     storage: &str,
     frames_per_forward: usize,
 ) -> serde_json::Value {
@@ -31,6 +31,7 @@ pub fn model_info(
         "file": path.display().to_string(),
         "kind": kind,
         "parameters": parameters,
+        "blocks": blocks,
         "storage": storage,
         "frames_per_forward": frames_per_forward,
     })

@@ -57,18 +57,19 @@ pub fn run(args: &Args) -> CliResult {
     let (bytes, history_data, what) = if recipe.classifier {
         let init = recipe.init.as_deref().map(load_classifier).transpose()?;
         let t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
-        (t.weights.to_weight_file(), t.history, format!("classifier, {} windows", t.windows))
+        let blocks = t.weights.backbone.depth;
+        (t.weights.to_weight_file(), t.history, format!("classifier ({blocks} blocks), {} windows", t.windows))
     } else {
         let init = recipe.init.as_deref().map(load_predictor).transpose()?;
         let cfg = TrainConfig { horizon: recipe.predictor_horizon(init.as_deref())?, ..cfg };
         let t =
             train_predictor(&trials, recipe.stride, recipe.conditioned(), init.as_deref(), &cfg, order, recipe.quiet)?;
         let kind = predictor_kind(&t.weights);
-        let frames = t.weights.horizon.frames();
+        let (frames, blocks) = (t.weights.horizon.frames(), t.weights.backbone.depth);
         (
             t.weights.to_weight_file(),
             t.history,
-            format!("{kind} ({frames} frames per forward pass), {} windows", t.windows),
+            format!("{kind} ({frames} frames per forward pass, {blocks} blocks), {} windows", t.windows),
         )
     };
     write_file(output, &bytes)?;
