@@ -8,7 +8,7 @@
 //!
 //! | file | part | shapes |
 //! |---|---|---|
-//! | [`dims`] | the fixed sizes | 50 frames in, 10 out, 27 features, 48 blocks |
+//! | [`dims`] | the fixed sizes | 50 frames in, 10 (or 25) out, 27 features, up to 48 blocks |
 //! | [`window`] | validated input ([`Window`]) and [`Intention`] | `[50][27]` metres |
 //! | [`dct`] | DCT-II over time (folded: even and odd halves) and the 10 used IDCT rows | `[25][25]` × 2, `[50][10]` |
 //! | [`linear`] | the single matrix-product kernel, [`Matrix`], [`Linear`] | `[R][IN]·[IN][OUT]` |
@@ -16,9 +16,10 @@
 //! | [`element`] | weight storage: `f32`, or `i8` + per-channel scale + per-input shift | |
 //! | [`qmatmul`] | the int8 tables' temporal-layer kernel: int16 activations, exact i32 sums | `[27][50]·[50][50]` |
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
-//! | [`backbone`] | DCT → fc_in → 48 blocks → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
+//! | [`backbone`] | DCT → fc_in → `depth` blocks (48 in the paper) → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
 //! | [`predictor`] | 10-frame forward, 25-frame rollout | `[10][27]`, `[25][27]` |
 //! | [`classifier`] | mean-pooled head, mode of 3 over a rollout | `[2]` logits |
+//! | [`verdict`] | hysteresis on the streamed verdict ([`verdict::VerdictFilter`]) | |
 //! | [`format`] | the weight file, its only parser | |
 //!
 //! Weights are plain structs: on a microcontroller the root crate `intentmotion` generates them as
@@ -79,6 +80,7 @@ pub mod protocol;
 pub mod qmatmul;
 pub mod quantize;
 pub mod stream;
+pub mod verdict;
 pub mod weights;
 pub mod window;
 

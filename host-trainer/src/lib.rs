@@ -22,4 +22,5 @@ pub mod model_file;
 pub mod plot;
 pub mod pth;
 pub mod report;
+pub mod timing;
 pub mod train;

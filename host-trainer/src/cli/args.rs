@@ -71,6 +71,11 @@ pub struct EvalArgs {
     /// last multiple of K frames into its trial. Needs --stride 1.
     #[arg(long, default_value_t = 1)]
     pub classifier_every: usize,
+    /// With --classifier: stream every trial frame by frame through it and report the verdict's
+    /// timing (detection delay against the labelled release, flips per trial) once per hold of the
+    /// verdict filter (`VerdictFilter`: a new verdict counts after this many in a row; 1 = raw).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3,5", value_name = "HOLDS")]
+    pub intention_holds: Vec<u8>,
 }
 
 /// Layout of `--data`.

@@ -7,6 +7,7 @@ use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 use intentmotion_trainer::plot;
 use intentmotion_trainer::report::{self, ReportContext};
+use intentmotion_trainer::timing::{TimingReport, intention_timing};
 
 use super::CliResult;
 use super::args::{DataArgs, EvalArgs};
@@ -36,12 +37,21 @@ pub fn run(args: &Args) -> CliResult {
         classifier_every: eval.classifier_every,
         ..EvalConfig::default()
     };
-    let folds = if eval.int8 {
+    let (holds, threads) = (&eval.intention_holds, eval.threads);
+    let (folds, timing) = if eval.int8 {
         let predictor = predictor.as_deref().map(|p| Box::new(p.quantize()));
         let classifier = classifier.as_deref().map(|c| Box::new(c.quantize()));
-        evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?
+        let timing = classifier.as_deref().map(|c| intention_timing(&trials, c, holds, threads)).transpose()?;
+        (
+            evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?,
+            timing,
+        )
     } else {
-        evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?
+        let timing = classifier.as_deref().map(|c| intention_timing(&trials, c, holds, threads)).transpose()?;
+        (
+            evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?,
+            timing,
+        )
     };
     let storage = if eval.int8 { "int8" } else { "f32" };
     let mut info = serde_json::Map::new();
@@ -59,10 +69,17 @@ pub fn run(args: &Args) -> CliResult {
         );
     }
     let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: eval.hand };
-    let table = report::markdown(&folds, predictor.as_ref().map(|p| p.horizon));
+    let mut table = report::markdown(&folds, predictor.as_ref().map(|p| p.horizon));
+    if let Some(timing) = &timing {
+        table.push_str(&timing_markdown(timing));
+    }
     println!("{table}");
     if let Some(path) = &eval.json {
-        write_file(path, serde_json::to_string_pretty(&report::report_json(&ctx, &folds))?.as_bytes())?;
+        let mut json = report::report_json(&ctx, &folds);
+        if let (Some(timing), Some(object)) = (&timing, json.as_object_mut()) {
+            object.insert("intention_timing".into(), timing.iter().map(timing_json).collect());
+        }
+        write_file(path, serde_json::to_string_pretty(&json)?.as_bytes())?;
     }
     if let Some(path) = &eval.markdown {
         write_file(path, table.as_bytes())?;
@@ -73,4 +90,45 @@ pub fn run(args: &Args) -> CliResult {
         plot::trajectories(&dir.join("right_hand_trajectories.png"), &folds)?;
     }
     Ok(())
+}
+
+/// The verdict-timing table, one row per hold.
+fn timing_markdown(timing: &[TimingReport]) -> String {
+    let frames = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:+.1}"));
+    let mut out = String::from(
+        "\nIntention verdict streamed frame by frame (delays in frames from the labelled release; a window's \
+         label turns 1 five frames before it):\n\n| hold | trials (with release) | delay median | delay p90 | \
+         missed | flips per trial (mean / max) | trials flickering | early alarms (> 0.5 s) |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in timing {
+        out.push_str(&format!(
+            "| {} | {} ({}) | {} | {} | {} | {:.2} / {} | {} | {} |\n",
+            r.hold,
+            r.trials,
+            r.with_release,
+            frames(r.delay_median),
+            frames(r.delay_p90),
+            r.missed,
+            r.flips_mean,
+            r.flips_max,
+            r.flickering,
+            r.early_alarms
+        ));
+    }
+    out
+}
+
+fn timing_json(r: &TimingReport) -> serde_json::Value {
+    serde_json::json!({
+        "hold": r.hold,
+        "trials": r.trials,
+        "with_release": r.with_release,
+        "missed": r.missed,
+        "delay_median_frames": r.delay_median,
+        "delay_p90_frames": r.delay_p90,
+        "flips_mean": r.flips_mean,
+        "flips_max": r.flips_max,
+        "flickering": r.flickering,
+        "early_alarms": r.early_alarms,
+    })
 }
