@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 
 use intentmotion_core::format::{FormatError, TensorVisitor};
 use intentmotion_core::protocol::{
-    LINE_CAPACITY, LineBuffer, ProtocolError, REPLY_CAPACITY, Response, Session, write_reply,
+    LINE_CAPACITY, LineBuffer, ProtocolError, REPLY_CAPACITY, ReplyFormat, Response, Session, write_reply,
 };
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
 use intentmotion_core::{
@@ -370,7 +370,11 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                             }
                         };
                         let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
-                        expect_reply(&Ok(Response::Prediction { frames: &frames[..len], intention: chosen }))
+                        expect_reply(&Ok(Response::Prediction {
+                            frames: &frames[..len],
+                            intention: chosen,
+                            format: ReplyFormat::FULL,
+                        }))
                     }
                 }
             };

@@ -162,7 +162,10 @@ fn stream_checks(report: &mut Report, session: &mut FirmwareSession, reply: &mut
         };
         let result = line.and_then(|line| session.handle(line));
         let model_ok = match (&result, expect) {
-            (Ok(Response::Prediction { frames, intention }), Expect::Prediction { frames: want, intention: label }) => {
+            (
+                Ok(Response::Prediction { frames, intention, .. }),
+                Expect::Prediction { frames: want, intention: label },
+            ) => {
                 let ok = same_bits(frames, want) && intention.label() == *label;
                 if !ok {
                     first_difference(frames, want);

@@ -8,7 +8,9 @@
 //!   its code is the one the request's own error has;
 //! - an accepted frame does to the session what it does to the independent stream;
 //! - predictions and classifications are the (known) outputs of the test models: the zero
-//!   predictor repeats the window's last frame, the classifier's logits are its bias [0, 1].
+//!   predictor repeats the window's last frame, the classifier's logits are its bias [0, 1];
+//! - a prediction with reply options (`select`, `horizons`, `decimals`) has one row per chosen
+//!   horizon, x y z per chosen joint, each number the value to within half its last decimal.
 //!
 //! At most [`MAX_MODEL_CALLS`] commands per input reach the models (the rest is dropped).
 
@@ -17,7 +19,8 @@
 use std::sync::OnceLock;
 
 use intentmotion_core::protocol::{
-    LINE_CAPACITY, LineBuffer, ProtocolError, Query, REPLY_CAPACITY, Request, Response, Session, write_reply,
+    LINE_CAPACITY, LineBuffer, ProtocolError, Query, REPLY_CAPACITY, ReplyFormat, Request, Response, Session,
+    write_reply,
 };
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
 use intentmotion_core::{ClassifierWeights, FRAMES_IN, FRAMES_OUT, Intention, PredictorWeights, ROLLOUT_FRAMES};
@@ -57,6 +60,9 @@ fn seeds() -> Seeds {
         r#"{"cmd":"predict","frames":25}"#,
         r#"{"cmd":"classify"}"#,
         r#"{"cmd":"reset"}"#,
+        r#"{"cmd":"predict","frames":25,"select":64,"horizons":[5,10,15,20,25],"decimals":3}"#,
+        r#"{"decimals":0,"cmd":"predict","intention":1,"select":511}"#,
+        r#"{"cmd":"predict","horizons":[1,2,10],"decimals":6}"#,
     ];
     let all = commands.join("\n");
     seeds.push(("cold-stream".into(), [b"\x00".as_slice(), stream.as_bytes(), all.as_bytes()].concat()));
@@ -74,6 +80,10 @@ fn seeds() -> Seeds {
         "{\"t\":1,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],\"vaild\":5}",
         "{\"cmd\":\"predict\",\"intention\":0",
         "{\"cmd\":\"reset\",\"x\":[[[[[[[[[[{\"a\":1}]]]]]]]]]]}",
+        "{\"cmd\":\"predict\",\"decimals\":7}",
+        "{\"cmd\":\"predict\",\"select\":0,\"horizons\":[3,2]}",
+        "{\"cmd\":\"predict\",\"horizons\":[11],\"frames\":10}",
+        "{\"cmd\":\"classify\",\"decimals\":2}",
     ];
     seeds.push(("bad-lines".into(), format!("\x01{}\n", bad.join("\r\n")).into_bytes()));
     seeds.push(("gap-and-long-line".into(), {
@@ -131,13 +141,36 @@ fn expected_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
                     intention: chosen,
                     logits: classifier_logits,
                 }))),
-                Query::Predict { intention, rollout } => {
+                Query::Predict { intention, rollout, format } => {
                     let frames = [last; ROLLOUT_FRAMES];
                     let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
                     let intention = intention.unwrap_or(chosen);
-                    reply_of(&Ok(Response::Prediction { frames: &frames[..len], intention }))
+                    let reply = reply_of(&Ok(Response::Prediction { frames: &frames[..len], intention, format }));
+                    check_compact(&reply, &last, len, format);
+                    reply
                 }
             }
+        }
+    }
+}
+
+/// Checks a prediction reply against its options on their own terms: one row per chosen
+/// horizon, x y z per chosen joint, each number the predicted value (here `last`'s) to within
+/// half a unit of its last decimal.
+fn check_compact(reply: &[u8], last: &intentmotion_core::Frame, len: usize, format: ReplyFormat) {
+    let json: serde_json::Value = serde_json::from_slice(reply).expect("a prediction reply is JSON");
+    let rows = json["prediction"].as_array().expect("rows");
+    let horizons = (0..len).filter(|n| format.horizons >> n & 1 == 1).count();
+    assert_eq!(rows.len(), horizons, "one row per horizon");
+    let wanted: Vec<f32> = (0..27).filter(|f| format.joints >> (f / 3) & 1 == 1).map(|f| last[f]).collect();
+    let tolerance = format.decimals.map_or(0.0, |d| 0.5 * 10f64.powi(-i32::from(d)));
+    for row in rows {
+        let row = row.as_array().expect("a row");
+        assert_eq!(row.len(), wanted.len(), "x, y, z per chosen joint");
+        for (got, want) in row.iter().zip(&wanted) {
+            let got = got.as_f64().expect("a number");
+            let want = f64::from(*want);
+            assert!((got - want).abs() <= tolerance + want.abs() * 1e-7, "{got} for {want}");
         }
     }
 }

@@ -97,6 +97,50 @@ fn stream_gets_every_reply_and_it_equals_the_reference() {
 }
 
 #[test]
+fn compact_replies_equal_the_reference_and_are_small() {
+    let extra = ["--rate", "0", "--decimals", "3", "--joints", "right-hand", "--horizons", "5,10,25"];
+    let out = stream(&device(None), &extra);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines = stdout_lines(&out);
+    let (summary, predictions) = lines.split_last().unwrap_or_else(|| panic!("no output"));
+    assert!(!predictions.is_empty(), "{lines:?}");
+    for line in predictions {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
+        assert_eq!(v["match"], true, "{line}");
+        let rows = v["reply"]["prediction"].as_array().unwrap_or_else(|| panic!("{line}"));
+        assert_eq!(rows.len(), 3, "{line}");
+        for row in rows {
+            assert_eq!(row.as_array().map(Vec::len), Some(3), "{line}");
+        }
+        // 3 decimals in the text: `[x.xxx,y.yyy,z.zzz]`.
+        let text = line.split("\"prediction\":[[").nth(1).unwrap_or_default();
+        let first = text.split(']').next().unwrap_or_default();
+        assert!(first.split(',').all(|n| n.split('.').nth(1).map(str::len) == Some(3)), "{line}");
+    }
+    assert!(summary.contains(", 0 errors, 0 lost, 0 mismatches;"), "{summary}");
+    let reply_bytes: f64 = summary
+        .split("prediction reply ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert!(reply_bytes < 120.0, "{summary}");
+    assert!(summary.contains("at 30 Hz with a prediction every 10 frames, 921600 Bd: "), "{summary}");
+}
+
+#[test]
+fn stream_rejects_bad_reply_options() {
+    for (flag, value) in [("--joints", "left-foot"), ("--joints", "512"), ("--decimals", "7"), ("--horizons", "5,x")] {
+        let out = Command::new(env!("CARGO_BIN_EXE_intentmotion"))
+            .args(["stream", "--port", "tcp:127.0.0.1:1", "--synthetic", "0", flag, value])
+            .output()
+            .unwrap_or_else(|e| panic!("spawn: {e}"));
+        assert!(!out.status.success(), "{flag} {value}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(flag), "{flag} {value}");
+    }
+}
+
+#[test]
 fn stream_reopens_a_dropped_link_and_counts_the_lost_reply() {
     // Line 1 is the handshake's reset, so line 21 is frame 19: its reply is lost.
     let out = stream(&device(Some(21)), &["--rate", "0"]);

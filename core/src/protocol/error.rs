@@ -85,7 +85,9 @@ impl fmt::Display for ProtocolError {
         match self {
             Self::LineTooLong { limit } => write!(f, "line longer than {limit} bytes, dropped"),
             Self::Malformed(error) => write!(f, "not a message: {error}"),
-            Self::UnknownField => f.write_str("unknown field; the fields are t, joints, valid, cmd, intention, frames"),
+            Self::UnknownField => f.write_str(
+                "unknown field; the fields are t, joints, valid, cmd, intention, frames, select, horizons, decimals",
+            ),
             Self::DuplicateField { field } => write!(f, "field {field} given twice"),
             Self::MissingField { field } => write!(f, "a frame needs field {field}"),
             Self::UnexpectedField { field } => write!(f, "field {field} does not belong in this message"),

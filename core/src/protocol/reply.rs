@@ -8,7 +8,7 @@ use serde::{Serialize, Serializer};
 use super::ProtocolError;
 use crate::classifier::Classification;
 use crate::dims::{FEATURES, Frame, INTENTIONS, ROLLOUT_FRAMES};
-use crate::stream::Pushed;
+use crate::stream::{ALL_JOINTS, Pushed};
 use crate::window::Intention;
 
 /// Longest text of one finite `f32` in a reply, `-0.0000010000001` (found by formatting every
@@ -21,6 +21,39 @@ pub const REPLY_CAPACITY: usize = r#"{"prediction":[],"intention":1}"#.len()
     + ROLLOUT_FRAMES * "[]".len()
     + ROLLOUT_FRAMES * FEATURES * (F32_TEXT_MAX + 1);
 
+/// What a prediction reply holds and how its numbers are written: the predict command's
+/// `select`, `horizons` and `decimals` (see the [module docs](super)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ReplyFormat {
+    /// Every number with this many decimals (at most [`ReplyFormat::MAX_DECIMALS`]), rounded;
+    /// `None`: the shortest decimal that reads back as the same `f32`. A number of magnitude
+    /// [`ReplyFormat::FIXED_LIMIT`] or more is written shortest either way.
+    pub decimals: Option<u8>,
+    /// The joints written in each frame, bit `j` = joint `j` (x, y, z each, in joint order).
+    pub joints: u16,
+    /// The predicted frames written, bit `n - 1` = frame `n` (in order).
+    pub horizons: u32,
+}
+
+impl ReplyFormat {
+    /// Every number of every frame, shortest round-trip text: the reply without options.
+    pub const FULL: Self = Self { decimals: None, joints: ALL_JOINTS, horizons: Self::ALL_HORIZONS };
+    /// The most decimals a command can ask for (micrometres).
+    pub const MAX_DECIMALS: u8 = 6;
+    /// Bits 0..25: every predicted frame.
+    pub const ALL_HORIZONS: u32 = 0x01ff_ffff;
+    /// Numbers this large (metres) are written shortest even with `decimals`, so that no number
+    /// is longer than [`F32_TEXT_MAX`]: `-99999992.000000` is 16 characters.
+    pub const FIXED_LIMIT: f32 = 1e8;
+}
+
+impl Default for ReplyFormat {
+    fn default() -> Self {
+        Self::FULL
+    }
+}
+
 /// The outcome of an accepted request.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Response<'s> {
@@ -32,6 +65,8 @@ pub enum Response<'s> {
         frames: &'s [Frame],
         /// Given, or chosen by the classifier (mode of 3 for a rollout).
         intention: Intention,
+        /// The part of `frames` the reply holds, and its number format.
+        format: ReplyFormat,
     },
     /// The classifier's verdict.
     Classification(Classification),
@@ -49,8 +84,11 @@ pub fn write_reply(result: &Result<Response<'_>, ProtocolError>, reply: &mut [u8
         Ok(Response::Frame(pushed)) => {
             to_slice(&FrameReply { ok: "frame", have: pushed.have, valid: pushed.observed }, reply)
         }
-        Ok(Response::Prediction { frames, intention }) => {
-            to_slice(&PredictionReply { prediction: frames, intention: intention.label() }, reply)
+        Ok(Response::Prediction { frames, intention, format }) => {
+            let mut writer = SliceWriter { buf: &mut *reply, len: 0 };
+            write_prediction(&mut writer, frames, *intention, *format)
+                .map(|()| writer.len)
+                .map_err(|_| serde_json_core::ser::Error::BufferFull)
         }
         Ok(Response::Classification(class)) => {
             to_slice(&ClassificationReply { intention: class.intention.label(), logits: class.logits }, reply)
@@ -71,10 +109,60 @@ struct FrameReply {
     valid: u16,
 }
 
-#[derive(Serialize)]
-struct PredictionReply<'a> {
-    prediction: &'a [Frame],
-    intention: usize,
+/// Writes `{"prediction":[[…],…],"intention":I}`: the frames and joints of `format`, each
+/// number as `format` says. Without options the same text as serde-json-core writes for
+/// `{prediction: frames, intention}`.
+fn write_prediction<W: fmt::Write>(
+    w: &mut W,
+    frames: &[Frame],
+    intention: Intention,
+    format: ReplyFormat,
+) -> fmt::Result {
+    let chosen = |mask: u32, index: usize| {
+        u32::try_from(index).ok().and_then(|i| mask.checked_shr(i)).is_some_and(|m| m & 1 == 1)
+    };
+    w.write_str("{\"prediction\":[")?;
+    let rows = frames.iter().enumerate().filter(|&(n, _)| chosen(format.horizons, n));
+    for (row, (_, frame)) in rows.enumerate() {
+        w.write_str(if row == 0 { "[" } else { ",[" })?;
+        let values = frame.chunks_exact(3).enumerate().filter(|&(j, _)| chosen(format.joints.into(), j));
+        for (i, value) in values.flat_map(|(_, xyz)| xyz).enumerate() {
+            if i > 0 {
+                w.write_char(',')?;
+            }
+            write_number(w, *value, format.decimals)?;
+        }
+        w.write_char(']')?;
+    }
+    write!(w, "],\"intention\":{}}}", intention.label())
+}
+
+/// One reply number: `decimals` fixed decimals, else (or when it is [`ReplyFormat::FIXED_LIMIT`]
+/// or more) the shortest round-trip text (ryu's, as serde-json-core's); `null` if not finite.
+fn write_number<W: fmt::Write>(w: &mut W, value: f32, decimals: Option<u8>) -> fmt::Result {
+    match decimals {
+        _ if !value.is_finite() => w.write_str("null"),
+        Some(decimals) if libm::fabsf(value) < ReplyFormat::FIXED_LIMIT => {
+            write!(w, "{value:.decimals$}", decimals = usize::from(decimals))
+        }
+        _ => w.write_str(ryu::Buffer::new().format_finite(value)),
+    }
+}
+
+/// A [`fmt::Write`] into a byte slice; fails when the slice is full.
+struct SliceWriter<'b> {
+    buf: &'b mut [u8],
+    /// Bytes written.
+    len: usize,
+}
+
+impl fmt::Write for SliceWriter<'_> {
+    fn write_str(&mut self, s: &str) -> fmt::Result {
+        let end = self.len.checked_add(s.len()).ok_or(fmt::Error)?;
+        self.buf.get_mut(self.len..end).ok_or(fmt::Error)?.copy_from_slice(s.as_bytes());
+        self.len = end;
+        Ok(())
+    }
 }
 
 #[derive(Serialize)]
@@ -130,9 +218,99 @@ mod tests {
         let widest = longest.iter().map(|v| serde_json_core::to_slice(v, &mut buf).unwrap()).max().unwrap();
         assert_eq!(widest, F32_TEXT_MAX);
         let worst = [[-1.0000001e-6f32; FEATURES]; ROLLOUT_FRAMES];
-        let result = Ok(Response::Prediction { frames: &worst, intention: Intention::NonCollaborative });
+        let result = Ok(Response::Prediction {
+            frames: &worst,
+            intention: Intention::NonCollaborative,
+            format: ReplyFormat::FULL,
+        });
         assert_eq!(write_reply(&result, &mut buf), Ok(REPLY_CAPACITY));
         assert_eq!(write_reply(&result, &mut buf[..100]), Err(ReplyTooLong { capacity: 100 }));
         assert!(ReplyTooLong { capacity: 5 }.to_string().contains(&REPLY_CAPACITY.to_string()));
+        // With decimals, no number is longer either.
+        for decimals in 0..=ReplyFormat::MAX_DECIMALS {
+            let format = ReplyFormat { decimals: Some(decimals), ..ReplyFormat::FULL };
+            for value in [-99_999_992.0f32, -1e8, f32::MIN, -1.0000001e-6, f32::MIN_POSITIVE] {
+                let frames = [[value; FEATURES]; ROLLOUT_FRAMES];
+                let result =
+                    Ok(Response::Prediction { frames: &frames, intention: Intention::NonCollaborative, format });
+                assert!(write_reply(&result, &mut buf).is_ok_and(|n| n <= REPLY_CAPACITY), "{value} {decimals}");
+            }
+        }
+    }
+
+    /// What serde-json-core wrote for a prediction before the options: the default must stay it.
+    #[derive(Serialize)]
+    struct PredictionReply<'a> {
+        prediction: &'a [Frame],
+        intention: usize,
+    }
+
+    fn text(result: &Result<Response<'_>, ProtocolError>) -> String {
+        let mut buf = [0u8; REPLY_CAPACITY];
+        let n = write_reply(result, &mut buf).unwrap();
+        String::from_utf8(buf[..n].to_vec()).unwrap()
+    }
+
+    #[test]
+    fn a_prediction_without_options_is_serde_json_cores_text() {
+        let specials = [0.0, -0.0, 1.0, -1.5, 1e-7, 3.4e38, -1.1754942e-38, 123456.79, 0.1, 1e8, f32::NAN];
+        let frames: [Frame; ROLLOUT_FRAMES] = core::array::from_fn(|k| {
+            core::array::from_fn(|f| match specials.get((k * FEATURES + f) % 37) {
+                Some(v) => *v,
+                None => (k as f32 - 12.3) * 0.173 + f as f32 * 1.0e-3,
+            })
+        });
+        for len in [10, ROLLOUT_FRAMES] {
+            let mut serde = [0u8; REPLY_CAPACITY];
+            let n =
+                serde_json_core::to_slice(&PredictionReply { prediction: &frames[..len], intention: 1 }, &mut serde)
+                    .unwrap();
+            let serde = format!("{}\n", core::str::from_utf8(&serde[..n]).unwrap());
+            let result = Ok(Response::Prediction {
+                frames: &frames[..len],
+                intention: Intention::NonCollaborative,
+                format: ReplyFormat::FULL,
+            });
+            assert_eq!(text(&result), serde);
+        }
+    }
+
+    #[test]
+    fn compact_predictions_have_the_exact_text() {
+        let frames: [Frame; 3] = [
+            core::array::from_fn(|f| f as f32 * 0.1 - 1.3),
+            core::array::from_fn(|f| -(f as f32) * 0.00045),
+            core::array::from_fn(|f| {
+                if f == 0 {
+                    2.0e8
+                } else if f == 1 {
+                    f32::INFINITY
+                } else {
+                    0.5
+                }
+            }),
+        ];
+        let prediction =
+            |format| text(&Ok(Response::Prediction { frames: &frames, intention: Intention::Collaborative, format }));
+        let full = ReplyFormat::FULL;
+        // Right wrist (joint 6: features 18..21) of frames 1 and 3.
+        assert_eq!(
+            prediction(ReplyFormat { joints: 1 << 6, horizons: 0b101, ..full }),
+            "{\"prediction\":[[0.5000001,0.6,0.70000005],[0.5,0.5,0.5]],\"intention\":0}\n"
+        );
+        // Nose of frame 2 at 3 decimals: -0.0 and -0.00045 are -0.000, -0.0009 is -0.001.
+        assert_eq!(
+            prediction(ReplyFormat { decimals: Some(3), joints: 1, horizons: 0b10 }),
+            "{\"prediction\":[[-0.000,-0.000,-0.001]],\"intention\":0}\n"
+        );
+        // 0 decimals; 2e8 is beyond the fixed range (shortest), infinity is null.
+        assert_eq!(
+            prediction(ReplyFormat { decimals: Some(0), joints: 1, horizons: 0b101 }),
+            "{\"prediction\":[[-1,-1,-1],[200000000.0,null,0]],\"intention\":0}\n"
+        );
+        assert_eq!(
+            prediction(ReplyFormat { decimals: Some(2), joints: 2, horizons: 1 }),
+            "{\"prediction\":[[-1.00,-0.90,-0.80]],\"intention\":0}\n"
+        );
     }
 }

@@ -5,8 +5,8 @@ use core::fmt;
 
 use serde::de::{self as serde_de, Deserialize, DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
 
-use super::ProtocolError;
-use crate::dims::{FEATURES, Frame};
+use super::{ProtocolError, ReplyFormat};
+use crate::dims::{FEATURES, Frame, ROLLOUT_FRAMES};
 use crate::stream::ALL_JOINTS;
 use crate::window::Intention;
 
@@ -37,6 +37,8 @@ pub enum Query {
         intention: Option<Intention>,
         /// 25 frames (3 forwards) instead of 10.
         rollout: bool,
+        /// Which of the predicted numbers the reply holds, and how they are written.
+        format: ReplyFormat,
     },
     /// Classify the intention.
     Classify,
@@ -62,6 +64,9 @@ struct Message<'a> {
     cmd: Option<&'a str>,
     intention: Option<u64>,
     frames: Option<u64>,
+    decimals: Option<u64>,
+    select: Option<u64>,
+    horizons: Option<Horizons>,
     unknown: bool,
     duplicate: Option<&'static str>,
 }
@@ -76,7 +81,13 @@ impl Message<'_> {
         }
         let frame_fields =
             [("t", self.t.is_some()), ("joints", self.joints.is_some()), ("valid", self.valid.is_some())];
-        let predict_fields = [("intention", self.intention.is_some()), ("frames", self.frames.is_some())];
+        let predict_fields = [
+            ("intention", self.intention.is_some()),
+            ("frames", self.frames.is_some()),
+            ("decimals", self.decimals.is_some()),
+            ("select", self.select.is_some()),
+            ("horizons", self.horizons.is_some()),
+        ];
         let Some(cmd) = self.cmd else {
             reject_present(&predict_fields)?;
             let timestamp = self.t.ok_or(ProtocolError::MissingField { field: "t" })?;
@@ -100,7 +111,8 @@ impl Message<'_> {
                     Some(25) => true,
                     Some(_) => return Err(ProtocolError::BadValue { field: "frames", expected: "10 or 25" }),
                 };
-                Ok(Request::Query(Query::Predict { intention, rollout }))
+                let format = reply_format(self.decimals, self.select, self.horizons, rollout)?;
+                Ok(Request::Query(Query::Predict { intention, rollout, format }))
             }
             "classify" | "reset" => {
                 reject_present(&predict_fields)?;
@@ -109,6 +121,43 @@ impl Message<'_> {
             _ => Err(ProtocolError::BadValue { field: "cmd", expected: "predict, classify or reset" }),
         }
     }
+}
+
+/// The predict command's `decimals`, `select` and `horizons`, checked (`horizons` against the
+/// frames asked for: 25 if `rollout`, else 10).
+fn reply_format(
+    decimals: Option<u64>,
+    select: Option<u64>,
+    horizons: Option<Horizons>,
+    rollout: bool,
+) -> Result<ReplyFormat, ProtocolError> {
+    let decimals = decimals
+        .map(|d| {
+            u8::try_from(d)
+                .ok()
+                .filter(|d| *d <= ReplyFormat::MAX_DECIMALS)
+                .ok_or(ProtocolError::BadValue { field: "decimals", expected: "0 to 6" })
+        })
+        .transpose()?;
+    let joints = match select {
+        None => ALL_JOINTS,
+        Some(mask) => u16::try_from(mask)
+            .ok()
+            .filter(|m| (1..=ALL_JOINTS).contains(m))
+            .ok_or(ProtocolError::BadValue { field: "select", expected: "a joint mask from 1 to 511" })?,
+    };
+    let frames = if rollout { ROLLOUT_FRAMES } else { crate::dims::FRAMES_OUT };
+    let horizons = match horizons {
+        None => ReplyFormat::ALL_HORIZONS,
+        Some(Horizons { mask, ordered: true }) if mask != 0 && mask.checked_shr(frames as u32) == Some(0) => mask,
+        Some(_) => {
+            return Err(ProtocolError::BadValue {
+                field: "horizons",
+                expected: "increasing frame numbers from 1 to the frames predicted",
+            });
+        }
+    };
+    Ok(ReplyFormat { decimals, joints, horizons })
 }
 
 /// The first present field of `fields` as [`ProtocolError::UnexpectedField`].
@@ -160,6 +209,43 @@ impl<'de> Deserialize<'de> for Joints {
     }
 }
 
+/// The `horizons` array: the frame numbers given (bit `n - 1` = frame `n`), and whether they
+/// were strictly increasing numbers from 1 to 25.
+struct Horizons {
+    mask: u32,
+    ordered: bool,
+}
+
+impl<'de> Deserialize<'de> for Horizons {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct HorizonsVisitor;
+        impl<'de> Visitor<'de> for HorizonsVisitor {
+            type Value = Horizons;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an array of frame numbers")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Horizons, A::Error> {
+                let (mut horizons, mut last) = (Horizons { mask: 0, ordered: true }, 0);
+                while let Some(n) = seq.next_element::<u64>()? {
+                    // 1..=25 and above the last one.
+                    let bit = (n > last && n <= ROLLOUT_FRAMES as u64)
+                        .then(|| u32::try_from(n).ok()?.checked_sub(1).and_then(|i| 1u32.checked_shl(i)))
+                        .flatten();
+                    match bit {
+                        Some(bit) => {
+                            horizons.mask |= bit;
+                            last = n;
+                        }
+                        None => horizons.ordered = false,
+                    }
+                }
+                Ok(horizons)
+            }
+        }
+        deserializer.deserialize_seq(HorizonsVisitor)
+    }
+}
+
 impl<'de> Deserialize<'de> for Message<'de> {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         struct MessageVisitor;
@@ -178,6 +264,9 @@ impl<'de> Deserialize<'de> for Message<'de> {
                         "cmd" => put(&mut m.cmd, map.next_value()?, "cmd", &mut m.duplicate),
                         "intention" => put(&mut m.intention, map.next_value()?, "intention", &mut m.duplicate),
                         "frames" => put(&mut m.frames, map.next_value()?, "frames", &mut m.duplicate),
+                        "decimals" => put(&mut m.decimals, map.next_value()?, "decimals", &mut m.duplicate),
+                        "select" => put(&mut m.select, map.next_value()?, "select", &mut m.duplicate),
+                        "horizons" => put(&mut m.horizons, map.next_value()?, "horizons", &mut m.duplicate),
                         _ => {
                             map.next_value_seed(Skip { depth: 0 })?;
                             m.unknown = true;
@@ -272,6 +361,10 @@ mod tests {
     use super::super::test_lines::{frame, frame_line};
     use super::*;
 
+    fn predict(intention: Option<Intention>, rollout: bool) -> Request {
+        Request::Query(Query::Predict { intention, rollout, format: ReplyFormat::FULL })
+    }
+
     #[test]
     fn parses_every_request_kind() {
         let f = frame(3);
@@ -282,21 +375,82 @@ mod tests {
         let spaced = format!(" {{ \"valid\" : 3 ,\"joints\":[{}], \"t\":1 }}\r\n", ["0"; 27].join(" , "));
         assert_eq!(Request::parse(spaced.as_bytes()), Ok(Request::Frame { timestamp: 1, joints: [0.0; 27], valid: 3 }));
         let cases: [(&str, Request); 6] = [
-            (
-                r#"{"cmd":"predict","intention":1}"#,
-                Request::Query(Query::Predict { intention: Some(Intention::NonCollaborative), rollout: false }),
-            ),
-            (
-                r#"{"intention":0,"cmd":"predict","frames":25}"#,
-                Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true }),
-            ),
-            (r#"{"cmd":"predict"}"#, Request::Query(Query::Predict { intention: None, rollout: false })),
-            (r#"{"cmd":"predict","frames":10}"#, Request::Query(Query::Predict { intention: None, rollout: false })),
+            (r#"{"cmd":"predict","intention":1}"#, predict(Some(Intention::NonCollaborative), false)),
+            (r#"{"intention":0,"cmd":"predict","frames":25}"#, predict(Some(Intention::Collaborative), true)),
+            (r#"{"cmd":"predict"}"#, predict(None, false)),
+            (r#"{"cmd":"predict","frames":10}"#, predict(None, false)),
             (r#"{"cmd":"classify"}"#, Request::Query(Query::Classify)),
             (r#"{"cmd":"reset"}"#, Request::Reset),
         ];
         for (line, expected) in cases {
             assert_eq!(Request::parse(line.as_bytes()), Ok(expected), "{line}");
+        }
+    }
+
+    #[test]
+    fn parses_the_reply_options() {
+        let format = |line: &str| {
+            match Request::parse(line.as_bytes()) {
+                Ok(Request::Query(Query::Predict { format, .. })) => Some(format),
+                _ => None,
+            }
+            .unwrap()
+        };
+        let all = ReplyFormat::FULL;
+        assert_eq!(format(r#"{"cmd":"predict","decimals":3}"#), ReplyFormat { decimals: Some(3), ..all });
+        assert_eq!(format(r#"{"cmd":"predict","decimals":0}"#), ReplyFormat { decimals: Some(0), ..all });
+        assert_eq!(format(r#"{"cmd":"predict","select":64}"#), ReplyFormat { joints: 64, ..all });
+        assert_eq!(format(r#"{"cmd":"predict","select":511}"#), all);
+        let every5 = (1 << 4) | (1 << 9) | (1 << 14) | (1 << 19) | (1 << 24);
+        assert_eq!(
+            format(r#"{"horizons":[5,10,15,20,25],"select":1,"frames":25,"cmd":"predict","decimals":6}"#),
+            ReplyFormat { decimals: Some(6), joints: 1, horizons: every5 }
+        );
+        assert_eq!(format(r#"{"cmd":"predict","horizons":[1,10]}"#), ReplyFormat { horizons: 1 | 1 << 9, ..all });
+        let all25 = format(&format!(
+            r#"{{"cmd":"predict","frames":25,"horizons":[{}]}}"#,
+            (1..=25).map(|n| n.to_string()).collect::<Vec<_>>().join(",")
+        ));
+        assert_eq!(all25, all);
+    }
+
+    #[test]
+    fn bad_reply_options_are_rejected() {
+        let error = |s: &str| Request::parse(s.as_bytes()).unwrap_err();
+        let bad = |field: &'static str, expected: &'static str| ProtocolError::BadValue { field, expected };
+        let decimals = bad("decimals", "0 to 6");
+        let select = bad("select", "a joint mask from 1 to 511");
+        let horizons = bad("horizons", "increasing frame numbers from 1 to the frames predicted");
+        let cases = [
+            (r#"{"cmd":"predict","decimals":7}"#, decimals.clone()),
+            (r#"{"cmd":"predict","decimals":300}"#, decimals),
+            (r#"{"cmd":"predict","select":0}"#, select.clone()),
+            (r#"{"cmd":"predict","select":512}"#, select.clone()),
+            (r#"{"cmd":"predict","select":70000}"#, select),
+            (r#"{"cmd":"predict","horizons":[]}"#, horizons.clone()),
+            (r#"{"cmd":"predict","horizons":[0]}"#, horizons.clone()),
+            (r#"{"cmd":"predict","horizons":[5,5]}"#, horizons.clone()),
+            (r#"{"cmd":"predict","horizons":[10,5]}"#, horizons.clone()),
+            (r#"{"cmd":"predict","horizons":[11]}"#, horizons.clone()),
+            (r#"{"cmd":"predict","frames":25,"horizons":[26]}"#, horizons.clone()),
+            (r#"{"cmd":"predict","frames":25,"horizons":[1,99999999999999]}"#, horizons),
+            (r#"{"cmd":"classify","decimals":3}"#, ProtocolError::UnexpectedField { field: "decimals" }),
+            (r#"{"cmd":"reset","select":64}"#, ProtocolError::UnexpectedField { field: "select" }),
+            (r#"{"cmd":"predict","select":64,"select":1}"#, ProtocolError::DuplicateField { field: "select" }),
+        ];
+        for (line, expected) in cases {
+            assert_eq!(error(line), expected, "{line}");
+        }
+        let frame = frame_line(7, &frame(3)).replace('}', r#","horizons":[5]}"#);
+        assert_eq!(error(&frame), ProtocolError::UnexpectedField { field: "horizons" });
+        for line in [
+            r#"{"cmd":"predict","decimals":-1}"#,
+            r#"{"cmd":"predict","decimals":"3"}"#,
+            r#"{"cmd":"predict","horizons":5}"#,
+            r#"{"cmd":"predict","horizons":[1.5]}"#,
+            r#"{"cmd":"predict","select":[6]}"#,
+        ] {
+            assert!(matches!(error(line), ProtocolError::Malformed(_)), "{line}");
         }
     }
 

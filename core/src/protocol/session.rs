@@ -111,9 +111,9 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     fn answer(&mut self, query: Query, window: &Window) -> Response<'_> {
         let (predictor, classifier, every) = (self.predictor, self.classifier, self.classifier_every);
         let Self { scratch, prediction, verdict, .. } = self;
-        let (intention, rollout) = match query {
+        let (intention, rollout, format) = match query {
             Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
-            Query::Predict { intention, rollout } => (intention, rollout),
+            Query::Predict { intention, rollout, format } => (intention, rollout, format),
         };
         // The pipeline: the classifier labels the observed window (or, with `classifier_every`
         // above 1, its verdict of fewer frames ago is reused), then one prediction with that label. The
@@ -136,14 +136,14 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
         }
         let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
-        Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention }
+        Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention, format }
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::super::REPLY_CAPACITY;
     use super::super::test_lines::{frame, frame_line};
+    use super::super::{REPLY_CAPACITY, ReplyFormat};
     use super::*;
     use crate::window::Intention;
     use crate::{FRAMES_IN, stream::Slot};
@@ -238,6 +238,10 @@ mod tests {
             (r#"{"cmd":"dance"}"#.into(), "bad_value"),
             (r#"{"cmd":"predict","intention":2}"#.into(), "bad_value"),
             (r#"{"cmd":"predict","frames":30}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","decimals":9}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","select":0}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","horizons":[12]}"#.into(), "bad_value"),
+            (r#"{"cmd":"classify","horizons":[1]}"#.into(), "unexpected_field"),
         ];
         let before = session.stream().clone();
         for (line, code) in &cases {
@@ -291,6 +295,27 @@ mod tests {
         assert_eq!(text, expected);
     }
 
+    /// The options pick numbers of the full reply and round them; the models run as without.
+    #[test]
+    fn compact_replies_are_the_full_ones_cut_and_rounded() {
+        let models = models();
+        let mut session = ready(&models);
+        let (full, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":1,"frames":25}"#));
+        let compact = reply(
+            &mut session,
+            r#"{"cmd":"predict","intention":1,"frames":25,"select":65,"horizons":[5,25],"decimals":3}"#,
+        );
+        let row = |f: &Frame| {
+            let xyz = [f[0], f[1], f[2], f[18], f[19], f[20]];
+            format!("[{}]", xyz.map(|v| format!("{v:.3}")).join(","))
+        };
+        assert_eq!(
+            compact,
+            format!("{{\"prediction\":[{},{}],\"intention\":{label}}}\n", row(&full[4]), row(&full[24]))
+        );
+        assert!(compact.len() * 10 < reply(&mut session, r#"{"cmd":"predict","intention":1,"frames":25}"#).len());
+    }
+
     /// With `with_classifier_every(3)`, pipeline commands reuse the verdict while it is younger
     /// than 3 accepted frames, and classify again after that; the predictions equal the
     /// predictor's with the verdict's label, as without the setting.
@@ -328,10 +353,12 @@ mod tests {
         let mut session = ready(&models);
         let window = session.stream().window().unwrap();
         let expected = models.predictor.rollout(&window, Intention::Collaborative, &mut RolloutScratch::new());
-        let request = Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true });
+        let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1 };
+        let request =
+            Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true, format });
         assert_eq!(
             session.execute(request),
-            Ok(Response::Prediction { frames: &expected[..], intention: Intention::Collaborative })
+            Ok(Response::Prediction { frames: &expected[..], intention: Intention::Collaborative, format })
         );
     }
 

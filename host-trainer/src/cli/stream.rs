@@ -2,13 +2,15 @@
 //! (`intentmotion_core::protocol`) over a UART link, as a robot computer would, and measures
 //! what comes back.
 //!
-//! Each frame goes out as a frame line (`{"t":ms,"joints":[…]}`, `t` = 33/34 ms steps from 0)
-//! at `--rate` frames per second; after every `--every`-th frame, once 50 frames are in, a
-//! pipeline command (`{"cmd":"predict","frames":F}`: the device's classifier picks the
-//! intention). The client waits for each reply before it sends the next line: a polled UART on
+//! Each frame goes out as a frame line (`{"t":ms,"joints":[…]}`, `t` = 33/34 ms steps from 0;
+//! values shortest, or with `--decimals`) at `--rate` frames per second; after every
+//! `--every`-th frame, once 50 frames are in, a pipeline command (`{"cmd":"predict","frames":F}`:
+//! the device's classifier picks the intention; with `--decimals`, `--joints` and `--horizons`
+//! its compact reply options `decimals`, `select` and `horizons`). The client waits for each reply before it sends the next line: a polled UART on
 //! a busy microcontroller drops the bytes that arrive while it predicts. Every prediction reply
 //! is written to stdout as `{"frame":k,"latency_us":µs,"reply":{…}}` (with `"match":bool` under
-//! a reference), then a summary line.
+//! a reference), then a summary line, which ends with the wire budget: the mean bytes of each
+//! kind of line and the link utilisation they make at `--rate` (30 Hz for `--rate 0`).
 //!
 //! A lost reply (timeout, or the link dropped) is counted and the link is reopened with backoff;
 //! the device and the reference are then reset (`{"cmd":"reset"}`) and the stream starts over
@@ -25,7 +27,8 @@ use std::io::{self, Write as _};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use intentmotion_core::{FRAMES_IN, Frame};
+use intentmotion_core::stream::ALL_JOINTS;
+use intentmotion_core::{FRAMES_IN, Frame, RIGHT_WRIST};
 use intentmotion_trainer::data::{SyntheticConfig, csv::read_trial_csv, generate};
 
 use super::CliResult;
@@ -34,13 +37,39 @@ use super::predict::parse_frames;
 use link::{Link, Port};
 use reference::Reference;
 
+/// `--joints`: `all`, `right-hand` (the right wrist, joint 6), or a joint mask 1..=511.
+fn parse_joints(s: &str) -> Result<u16, String> {
+    match s {
+        "all" => Ok(ALL_JOINTS),
+        "right-hand" => Ok(1 << RIGHT_WRIST),
+        _ => s
+            .parse::<u16>()
+            .ok()
+            .filter(|m| (1..=ALL_JOINTS).contains(m))
+            .ok_or_else(|| format!("--joints {s:?}: expected all, right-hand or a joint mask from 1 to 511")),
+    }
+}
+
+/// `--horizons`: predicted frame numbers, e.g. `5,10,15,20,25` (the device checks them).
+#[derive(Clone, Debug)]
+struct Horizons(Vec<u8>);
+
+fn parse_horizons(s: &str) -> Result<Horizons, String> {
+    s.split(',')
+        .map(|n| n.trim().parse::<u8>().map_err(|e| format!("--horizons {s:?}: {n:?}: {e}")))
+        .collect::<Result<_, _>>()
+        .map(Horizons)
+}
+
 /// The arguments of `stream`.
 #[derive(clap::Args)]
 #[command(after_help = "Stdout: one JSON line per prediction reply, \
     {\"frame\":k,\"latency_us\":µs,\"match\":true,\"reply\":{…}} (k: the trial frame after which it was \
     asked; match: only with --reference-*), then the summary line \
-    `N replies, M errors, K lost[, X mismatches]; …` with the bytes sent and received and the link \
-    utilisation at --baud (10 bits per byte).\n\n\
+    `N replies, M errors, K lost[, X mismatches]; …` with the bytes sent and received, the link \
+    utilisation at --baud (10 bits per byte) and the wire budget: mean bytes per frame line, ack, \
+    predict command and prediction reply, and the utilisation they make at --rate (30 Hz for --rate 0) \
+    with a prediction every --every frames.\n\n\
     Exit status: 0 only if every line got its reply, no reply was an error \
     and (with --reference-*) every reply equals the reference's byte for byte.\n\n\
     Example, against the board firmware under QEMU:\n  \
@@ -68,6 +97,16 @@ pub struct Args {
     /// Frames per prediction: 10 or 25.
     #[arg(long, default_value_t = 25, value_parser = parse_frames)]
     frames: usize,
+    /// Frame values with N fixed decimals (e.g. 3: millimetres), and the prediction reply's
+    /// (`"decimals":N`); default: shortest round-trip text both ways.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=6))]
+    decimals: Option<u8>,
+    /// The joints of the prediction reply (`"select":MASK`): all, right-hand, or a mask 1..=511.
+    #[arg(long, value_name = "JOINTS", default_value = "all", value_parser = parse_joints)]
+    joints: u16,
+    /// The predicted frames the reply holds (`"horizons":[…]`), e.g. 5,10,15,20,25; default all.
+    #[arg(long, value_name = "N,…", value_parser = parse_horizons)]
+    horizons: Option<Horizons>,
     /// Send a prediction command after every K-th frame (from the 50th on).
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     every: u32,
@@ -98,6 +137,34 @@ struct Tally {
     lost: u64,
     predictions: u64,
     mismatches: u64,
+    /// Bytes (with `\n`) of the frame lines and their replies that arrived, and their count.
+    frame_bytes: Bytes,
+    /// Bytes of the prediction commands and their replies that arrived, and their count.
+    predict_bytes: Bytes,
+}
+
+/// The bytes of one kind of exchange, both ways.
+#[derive(Default)]
+struct Bytes {
+    count: u64,
+    sent: u64,
+    received: u64,
+    largest_reply: u64,
+}
+
+impl Bytes {
+    fn add(&mut self, line: &[u8], reply: &[u8]) {
+        self.count += 1;
+        self.sent += line.len() as u64 + 1;
+        self.received += reply.len() as u64 + 1;
+        self.largest_reply = self.largest_reply.max(reply.len() as u64 + 1);
+    }
+
+    /// Mean bytes sent and received per exchange.
+    fn means(&self) -> (f64, f64) {
+        let n = self.count.max(1) as f64;
+        (self.sent as f64 / n, self.received as f64 / n)
+    }
 }
 
 /// One line's exchange: the reply, or none.
@@ -117,6 +184,8 @@ struct Streamer<'a> {
     tally: Tally,
 }
 
+/// How every error reply starts.
+const ERROR: &[u8] = b"{\"error\"";
 /// `{"cmd":"reset"}`: what every connection starts with.
 const RESET: &[u8] = br#"{"cmd":"reset"}"#;
 /// The reply to [`RESET`].
@@ -127,6 +196,8 @@ const HANDSHAKE_WAIT: Duration = Duration::from_millis(500);
 impl Streamer<'_> {
     /// Sends `line`, waits for its reply and checks it against the reference.
     fn exchange(&mut self, line: &[u8]) -> io::Result<Exchange> {
+        // Kept to undo the line should the device reject it (it got other bytes than were sent).
+        let before = self.reference.clone();
         let expected = self.reference.as_mut().map(|r| r.reply(line));
         let start = Instant::now();
         let mut reply = Vec::new();
@@ -139,11 +210,19 @@ impl Streamer<'_> {
         }
         let latency = start.elapsed();
         self.tally.replies += 1;
-        if reply.starts_with(b"{\"error\"") {
+        let error = reply.starts_with(ERROR);
+        if error {
             self.tally.errors += 1;
             eprintln!("error reply to {}: {}", String::from_utf8_lossy(line), String::from_utf8_lossy(&reply));
         }
-        let matched = expected.map(|want| want == reply);
+        // An error where the reference accepted the line: the line was damaged on the way (a
+        // corrupted byte), an error already; a rejected line changes nothing on the device, so
+        // neither does it in the reference.
+        let damaged = error && expected.as_ref().is_some_and(|want| !want.starts_with(ERROR));
+        if damaged {
+            self.reference = before;
+        }
+        let matched = expected.map(|want| damaged || want == reply);
         if matched == Some(false) {
             self.tally.mismatches += 1;
             eprintln!("reply to {} differs from the reference's", String::from_utf8_lossy(line));
@@ -194,10 +273,50 @@ fn trial_frames(args: &Args) -> Result<Vec<Frame>, Box<dyn std::error::Error>> {
     }
 }
 
-/// The frame line of frame `k`: timestamp 33/34 ms steps (30 Hz), values in shortest form.
-fn frame_line(k: usize, frame: &Frame) -> String {
+/// The frame line of frame `k`: timestamp 33/34 ms steps (30 Hz), values in shortest form or
+/// with `decimals` fixed decimals.
+fn frame_line(k: usize, frame: &Frame, decimals: Option<u8>) -> String {
     let t = (k as u64 * 100).div_ceil(3);
-    format!("{{\"t\":{t},\"joints\":[{}]}}", join(frame))
+    let values = match decimals {
+        None => join(frame),
+        Some(d) => frame.iter().map(|v| format!("{v:.0$}", usize::from(d))).collect::<Vec<_>>().join(","),
+    };
+    format!("{{\"t\":{t},\"joints\":[{values}]}}")
+}
+
+/// The pipeline command with the reply options of `args`.
+fn predict_line(args: &Args) -> String {
+    let mut line = format!("{{\"cmd\":\"predict\",\"frames\":{}", args.frames);
+    if args.joints != ALL_JOINTS {
+        line += &format!(",\"select\":{}", args.joints);
+    }
+    if let Some(Horizons(horizons)) = &args.horizons {
+        let list: Vec<String> = horizons.iter().map(u8::to_string).collect();
+        line += &format!(",\"horizons\":[{}]", list.join(","));
+    }
+    if let Some(d) = args.decimals {
+        line += &format!(",\"decimals\":{d}");
+    }
+    line + "}"
+}
+
+/// The wire budget: bytes per line of each kind, and the utilisation of a `--baud` link at
+/// `--rate` (30 Hz for `--rate 0`) with a prediction every `--every` frames (8N1: 10 bits a byte).
+fn budget(args: &Args, t: &Tally) -> String {
+    let rate = if args.rate > 0.0 { args.rate } else { 30.0 };
+    let ((frame_out, ack), (predict_out, reply)) = (t.frame_bytes.means(), t.predict_bytes.means());
+    let per_second = |frame: f64, predict: f64| rate * frame + rate / f64::from(args.every) * predict;
+    let percent = |bytes_per_s: f64| 100.0 * bytes_per_s * 10.0 / f64::from(args.baud);
+    format!(
+        "wire budget: frame line {frame_out:.1} B, ack {ack:.1} B, predict command {predict_out:.1} B, \
+         prediction reply {reply:.1} B (largest {} B); at {rate} Hz with a prediction every {} frames, \
+         {} Bd: {:.1} % device to host, {:.1} % host to device",
+        t.predict_bytes.largest_reply,
+        args.every,
+        args.baud,
+        percent(per_second(ack, reply)),
+        percent(per_second(frame_out, predict_out)),
+    )
 }
 
 /// Streams the trial; prints the prediction replies and the summary.
@@ -210,7 +329,7 @@ pub fn run(args: &Args) -> CliResult {
     let link = Link::open(&args.port, args.baud, args.retries)?;
     let mut s = Streamer { args, link, reference, tally: Tally::default() };
     s.handshake()?;
-    let predict = format!("{{\"cmd\":\"predict\",\"frames\":{}}}", args.frames);
+    let predict = predict_line(args);
     let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate));
     let mut out = io::stdout().lock();
     let start = Instant::now();
@@ -219,9 +338,13 @@ pub fn run(args: &Args) -> CliResult {
         if let Some(period) = period {
             std::thread::sleep((start + period * k as u32).saturating_duration_since(Instant::now()));
         }
-        if let Exchange::Lost = s.exchange(frame_line(k, frame).as_bytes())? {
-            since_reset = 0;
-            continue;
+        let line = frame_line(k, frame, args.decimals);
+        match s.exchange(line.as_bytes())? {
+            Exchange::Lost => {
+                since_reset = 0;
+                continue;
+            }
+            Exchange::Reply(reply, ..) => s.tally.frame_bytes.add(line.as_bytes(), &reply),
         }
         since_reset += 1;
         if since_reset < FRAMES_IN || !(since_reset - FRAMES_IN).is_multiple_of(args.every as usize) {
@@ -231,6 +354,7 @@ pub fn run(args: &Args) -> CliResult {
             Exchange::Lost => since_reset = 0,
             Exchange::Reply(reply, latency, matched) => {
                 s.tally.predictions += 1;
+                s.tally.predict_bytes.add(predict.as_bytes(), &reply);
                 let matched = matched.map_or_else(String::new, |m| format!(",\"match\":{m}"));
                 let reply = String::from_utf8_lossy(&reply);
                 writeln!(out, "{{\"frame\":{k},\"latency_us\":{}{matched},\"reply\":{reply}}}", latency.as_micros())?;
@@ -244,7 +368,7 @@ pub fn run(args: &Args) -> CliResult {
     writeln!(
         out,
         "{} replies, {} errors, {} lost{compared}; {} predictions, {} reconnects; sent {} B, received {} B in {elapsed:.3} s; \
-         link utilisation at {} Bd: {:.1} % out, {:.1} % in",
+         link utilisation at {} Bd: {:.1} % out, {:.1} % in; {}",
         t.replies,
         t.errors,
         t.lost,
@@ -254,7 +378,8 @@ pub fn run(args: &Args) -> CliResult {
         s.link.received,
         args.baud,
         utilisation(s.link.sent),
-        utilisation(s.link.received)
+        utilisation(s.link.received),
+        budget(args, t)
     )?;
     if t.errors + t.lost + t.mismatches > 0 {
         return Err(format!("{} errors, {} lost, {} mismatches", t.errors, t.lost, t.mismatches).into());

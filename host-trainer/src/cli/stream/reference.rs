@@ -10,6 +10,7 @@ use intentmotion_trainer::model_file::{load_classifier, load_classifier_int8, lo
 
 /// A host session with f32 or int8 tables. The weights are leaked: they live as long as the
 /// process, as the firmware's live in flash.
+#[derive(Clone)]
 pub enum Reference {
     /// f32 tables (`INTENTMOTION_WEIGHT_STORAGE=f32`).
     F32(Box<Session<'static, f32, f32>>),
