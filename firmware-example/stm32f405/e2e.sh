@@ -29,9 +29,10 @@ esac
 
 echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables) and the intentmotion CLI"
 (cd "$here" && CARGO_TARGET_DIR="$here/target" cargo build --release -q)
-(cd "$root" && cargo build --release -q -p intentmotion-trainer --bin intentmotion)
+(cd "$root" && cargo build --release -q -p intentmotion-trainer --bin intentmotion --example fault_proxy)
 elf=$here/target/thumbv7em-none-eabihf/release/intentmotion-stm32f405
 cli=$root/target/release/intentmotion
+proxy=$root/target/release/examples/fault_proxy
 
 echo "board firmware, $INTENTMOTION_WEIGHT_STORAGE tables (1 MB of flash; aimed at: 512 KB): $(bash "$root/firmware-example/size.sh" "$elf")"
 
@@ -44,8 +45,9 @@ port=${E2E_PORT:-$(free_port)}
 log=$(mktemp -d)
 qemu_pid=
 pty_pid=
+proxy_pid=
 cleanup() {
-  for pid in $qemu_pid $pty_pid; do
+  for pid in $proxy_pid $qemu_pid $pty_pid; do
     kill "$pid" 2>/dev/null || true
     wait "$pid" 2>/dev/null || true
   done
@@ -80,6 +82,57 @@ echo "--- QEMU netduinoplus2 (USART1 on tcp:127.0.0.1:$port), $(qemu-system-arm 
 stream "$(basename "$trial")" "tcp:127.0.0.1:$port" --csv "$trial"
 stream "synthetic trial 0 (collaborative)" "tcp:127.0.0.1:$port" --synthetic 0
 stream "synthetic trial 1 (non-collaborative)" "tcp:127.0.0.1:$port" --synthetic 1
+
+# The wire budget (README): the trial with a 25-frame pipeline prediction after every 3rd frame,
+# projected to the tracker's 30 Hz by the client's summary (mean bytes per line kind, 8N1). Without
+# options (reported only); full body at 3 decimals, within 50 % of 921,600 Bd each way; the right
+# hand alone at 3 decimals, within 100 % of 115,200 Bd each way.
+budget() {
+  local name=$1 limit=$2
+  shift 2
+  stream "$name" "tcp:127.0.0.1:$port" --csv "$trial" --every 3 "$@"
+  local use
+  use=$(tail -1 "$log/out" | sed -n 's/.* Bd: \([0-9.]*\) % device to host, \([0-9.]*\) % host to device$/\1 \2/p')
+  echo "  wire budget, $name: $use (% device to host, % host to device; limit $limit %)"
+  awk -v use="$use" -v limit="$limit" 'BEGIN { split(use, u, " "); exit !(u[1] != "" && u[1] <= limit && u[2] <= limit) }' ||
+    { echo "e2e: $name exceeds its wire budget"; exit 1; }
+}
+echo "--- wire budget: $(basename "$trial"), a 25-frame prediction every 3rd frame, projected to 30 Hz"
+budget "no reply options, 921600 Bd" 1000
+budget "full body, 3 decimals, 921600 Bd" 50 --decimals 3
+budget "right hand, 3 decimals, 115200 Bd" 100 --decimals 3 --joints right-hand --baud 115200
+budget "right hand, 3 decimals, frames 5,10,15,20,25, 115200 Bd" 100 --decimals 3 --joints right-hand \
+  --horizons 5,10,15,20,25 --baud 115200
+
+# Faults on the wire: a proxy (host-trainer/examples/fault_proxy.rs) between the client and the
+# firmware replaces one byte of every 7th line the client sends and drops one of every 11th (seeded
+# positions and bytes). It passes only if the firmware's output equals, byte for byte, that of a
+# host Session fed the bytes the firmware received (each damaged line answered with an error reply
+# or the right answer to what arrived; nothing missing). The client must end on its own (no hang)
+# and, the faults being errors, with exit status 1 and errors in its summary.
+proxy_port=$(free_port)
+echo "--- faults on the wire: fault_proxy on tcp:127.0.0.1:$proxy_port, seed 14"
+"$proxy" --listen "127.0.0.1:$proxy_port" --device "127.0.0.1:$port" --predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
+  --classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" --seed 14 --corrupt-every 7 --drop-every 11 \
+  --linger-ms 3000 >"$log/proxy.out" 2>"$log/proxy.err" &
+proxy_pid=$!
+start=$SECONDS
+status=0
+timeout 300 "$cli" stream --port "tcp:127.0.0.1:$proxy_port" --rate 0 --frames 25 --every 3 --synthetic 0 \
+  --timeout-ms 3000 --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
+  --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" >"$log/out" 2>"$log/err" || status=$?
+echo "client (exit $status): $(tail -1 "$log/out" | sed 's/; wire budget.*//') ($((SECONDS - start)) s)"
+proxy_status=0
+wait "$proxy_pid" || proxy_status=$?
+proxy_pid=
+echo "$(grep -c '^fault proxy: line' "$log/proxy.err" || true) faults injected; $(cat "$log/proxy.out")"
+if [ "$status" -ne 1 ] || ! tail -1 "$log/out" | grep -q ' replies, [1-9][0-9]* errors, ' || [ "$proxy_status" -ne 0 ]; then
+  [ "$status" -eq 124 ] && echo "e2e: the client hung behind the fault proxy"
+  head -20 "$log/err"
+  tail -20 "$log/proxy.err"
+  echo "e2e: faults on the wire FAILED (client exit $status, proxy exit $proxy_status)"
+  exit 1
+fi
 kill -0 "$qemu_pid" 2>/dev/null || { echo "e2e: QEMU died"; cat "$log/qemu.log"; exit 1; }
 
 # The serial-device path of the client: USART1 on a pseudo-terminal (-serial pty).
