@@ -141,8 +141,9 @@ pub struct Pushed {
 pub struct FrameStream {
     config: StreamConfig,
     /// `[50][27]`: the slots' frames, oldest first, in the last `len` rows. The last row holds
-    /// each joint's last observed coordinates (0 for joints never seen): the values to hold.
-    frames: [Frame; FRAMES_IN],
+    /// each joint's last observed coordinates (0 for joints never seen): the values to hold. A
+    /// [`Window`] (checked again by [`FrameStream::ready_window`]), so that a command borrows it.
+    frames: Window,
     /// `[50]`: the slots' timestamps, aligned with `frames`.
     timestamps: [u64; FRAMES_IN],
     /// `[50]`: the slots' observed joints, aligned with `frames`.
@@ -164,7 +165,7 @@ impl FrameStream {
     pub const fn new(config: StreamConfig) -> Self {
         Self {
             config,
-            frames: [[0.0; FEATURES]; FRAMES_IN],
+            frames: Window::ZEROS,
             timestamps: [0; FRAMES_IN],
             observed: [0; FRAMES_IN],
             len: 0,
@@ -194,7 +195,7 @@ impl FrameStream {
         }
         let observed = observed_joints(frame, valid);
         self.shift(timestamp, observed);
-        let row = self.frames.last_mut().map(|row| row.chunks_exact_mut(3)).into_iter().flatten();
+        let row = self.frames.frames_mut().last_mut().map(|row| row.chunks_exact_mut(3)).into_iter().flatten();
         for (joint, (held, new)) in row.zip(frame.chunks_exact(3)).enumerate() {
             if observed & joint_bit(joint) != 0 {
                 held.copy_from_slice(new);
@@ -210,17 +211,17 @@ impl FrameStream {
     /// # Errors
     /// [`StreamError::NotReady`] until 50 usable slots are there (see the module docs).
     pub fn window(&self) -> Result<Window, StreamError> {
-        // Every slot holds checked observations only, so `Window::new` never fails.
-        Window::new(*self.ready_frames()?).map_err(StreamError::Invalid)
+        self.ready_window().cloned()
     }
 
-    /// The frames [`FrameStream::window`] checks, `[50][27]`: for callers that keep the
-    /// `Result` of `Window::new` and borrow the window from it, saving a 5.4 KB move.
-    pub(crate) fn ready_frames(&self) -> Result<&[Frame; FRAMES_IN], StreamError> {
+    /// [`FrameStream::window`] borrowed: the stream's own window, checked in place (every slot
+    /// holds checked observations only, so the check never fails), without a 5.4 KB copy.
+    pub(crate) fn ready_window(&self) -> Result<&Window, StreamError> {
         let have = self.have();
         if have < FRAMES_IN {
             return Err(StreamError::NotReady { have, need: FRAMES_IN });
         }
+        self.frames.check().map_err(StreamError::Invalid)?;
         Ok(&self.frames)
     }
 
@@ -232,7 +233,7 @@ impl FrameStream {
     /// The stored slots (up to 50), oldest first.
     pub fn slots(&self) -> impl Iterator<Item = Slot> + '_ {
         let stored = FRAMES_IN.saturating_sub(self.len);
-        let rows = self.frames.iter().zip(&self.timestamps).zip(&self.observed).skip(stored);
+        let rows = self.frames.frames().iter().zip(&self.timestamps).zip(&self.observed).skip(stored);
         rows.map(|((&frame, &timestamp), &observed)| Slot { timestamp, observed, frame })
     }
 
@@ -249,7 +250,7 @@ impl FrameStream {
     /// Forgets every frame (a new person, or a restarted tracker whose clock went back).
     pub fn reset(&mut self) {
         // Field by field: `*self = Self::new(..)` would build a 6 KB temporary on the stack.
-        self.frames = [[0.0; FEATURES]; FRAMES_IN];
+        self.frames.frames_mut().fill([0.0; FEATURES]);
         self.timestamps = [0; FRAMES_IN];
         self.observed = [0; FRAMES_IN];
         self.len = 0;
@@ -272,7 +273,7 @@ impl FrameStream {
 
     /// Appends a slot that holds the last slot's values.
     fn shift(&mut self, timestamp: u64, observed: u16) {
-        self.frames.copy_within(1.., 0); // the last row stays: the held values
+        self.frames.frames_mut().copy_within(1.., 0); // the last row stays: the held values
         self.timestamps.copy_within(1.., 0);
         self.observed.copy_within(1.., 0);
         if let Some(last) = self.timestamps.last_mut() {
@@ -308,7 +309,7 @@ impl FrameStream {
     /// Breaks the invariant that every slot holds checked values (for the tests of
     /// [`StreamError::Invalid`], which the policy otherwise makes impossible).
     pub(crate) fn corrupt_slot(&mut self, slot: usize, feature: usize, value: f32) {
-        self.frames[slot][feature] = value;
+        self.frames.frames_mut()[slot][feature] = value;
     }
 }
 

@@ -21,10 +21,28 @@ impl Window {
     /// # Errors
     /// [`WindowError::NonFinite`] or [`WindowError::Implausible`] naming the first bad value.
     pub fn new(frames: [Frame; FRAMES_IN]) -> Result<Self, WindowError> {
-        for (frame, values) in frames.iter().enumerate() {
+        let window = Self { frames };
+        window.check()?;
+        Ok(window)
+    }
+
+    /// 50 frames of zeros.
+    pub(crate) const ZEROS: Self = Self { frames: [[0.0; FEATURES]; FRAMES_IN] };
+
+    /// The frames, to change in place: for the [`FrameStream`](crate::stream::FrameStream),
+    /// which keeps its history in a window so that a command can borrow it instead of copying
+    /// 5.4 KB. Whoever writes through it writes checked values, and the window is
+    /// [checked](Window::check) again before it is used.
+    pub(crate) fn frames_mut(&mut self) -> &mut [Frame; FRAMES_IN] {
+        &mut self.frames
+    }
+
+    /// [`Window::new`]'s check, in place.
+    pub(crate) fn check(&self) -> Result<(), WindowError> {
+        for (frame, values) in self.frames.iter().enumerate() {
             check_frame(values).map_err(|(feature, value)| WindowError::at(frame, feature, value))?;
         }
-        Ok(Self { frames })
+        Ok(())
     }
 
     /// Builds a window from a flat `[frame][feature]` slice of exactly `50 × 27` values.

@@ -9,8 +9,9 @@
 //! - an accepted frame does to the session what it does to the independent stream;
 //! - predictions and classifications are the (known) outputs of the test models: the zero
 //!   predictor repeats the window's last frame, the classifier's logits are its bias [0, 1];
-//! - a prediction with reply options (`select`, `horizons`, `decimals`) has one row per chosen
-//!   horizon, x y z per chosen joint, each number the value to within half its last decimal.
+//! - a prediction with reply options (`select`, `horizons`, `decimals`, `unit`) has one row per
+//!   chosen horizon, x y z per chosen joint, each number the value (× 1000 in millimetres) to
+//!   within half its last decimal.
 //!
 //! At most [`MAX_MODEL_CALLS`] commands per input reach the models (the rest is dropped).
 
@@ -63,6 +64,8 @@ fn seeds() -> Seeds {
         r#"{"cmd":"predict","frames":25,"select":64,"horizons":[5,10,15,20,25],"decimals":3}"#,
         r#"{"decimals":0,"cmd":"predict","intention":1,"select":511}"#,
         r#"{"cmd":"predict","horizons":[1,2,10],"decimals":6}"#,
+        r#"{"cmd":"predict","frames":25,"unit":"mm","select":448}"#,
+        r#"{"cmd":"predict","unit":"mm","decimals":2,"horizons":[10]}"#,
     ];
     let all = commands.join("\n");
     seeds.push(("cold-stream".into(), [b"\x00".as_slice(), stream.as_bytes(), all.as_bytes()].concat()));
@@ -84,6 +87,7 @@ fn seeds() -> Seeds {
         "{\"cmd\":\"predict\",\"select\":0,\"horizons\":[3,2]}",
         "{\"cmd\":\"predict\",\"horizons\":[11],\"frames\":10}",
         "{\"cmd\":\"classify\",\"decimals\":2}",
+        "{\"cmd\":\"predict\",\"unit\":\"km\"}",
     ];
     seeds.push(("bad-lines".into(), format!("\x01{}\n", bad.join("\r\n")).into_bytes()));
     seeds.push(("gap-and-long-line".into(), {
@@ -162,8 +166,10 @@ fn check_compact(reply: &[u8], last: &intentmotion_core::Frame, len: usize, form
     let rows = json["prediction"].as_array().expect("rows");
     let horizons = (0..len).filter(|n| format.horizons >> n & 1 == 1).count();
     assert_eq!(rows.len(), horizons, "one row per horizon");
-    let wanted: Vec<f32> = (0..27).filter(|f| format.joints >> (f / 3) & 1 == 1).map(|f| last[f]).collect();
-    let tolerance = format.decimals.map_or(0.0, |d| 0.5 * 10f64.powi(-i32::from(d)));
+    let scale = if format.millimetres { 1000.0 } else { 1.0 };
+    let wanted: Vec<f32> = (0..27).filter(|f| format.joints >> (f / 3) & 1 == 1).map(|f| last[f] * scale).collect();
+    let decimals = if format.millimetres { format.decimals.or(Some(0)) } else { format.decimals };
+    let tolerance = decimals.map_or(0.0, |d| 0.5 * 10f64.powi(-i32::from(d)));
     for row in rows {
         let row = row.as_array().expect("a row");
         assert_eq!(row.len(), wanted.len(), "x, y, z per chosen joint");

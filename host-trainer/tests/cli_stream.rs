@@ -129,8 +129,29 @@ fn compact_replies_equal_the_reference_and_are_small() {
 }
 
 #[test]
+fn millimetre_replies_equal_the_reference() {
+    let out = stream(&device(None), &["--rate", "0", "--unit", "mm", "--frames", "10"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines = stdout_lines(&out);
+    let (_, predictions) = lines.split_last().unwrap_or_else(|| panic!("no output"));
+    assert!(!predictions.is_empty(), "{lines:?}");
+    for line in predictions {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
+        assert_eq!(v["match"], true, "{line}");
+        let rows = v["reply"]["prediction"].as_array().unwrap_or_else(|| panic!("{line}"));
+        assert_eq!(rows.len(), 10, "{line}");
+        // Whole millimetres: integers of a human's size.
+        for n in rows.iter().flat_map(|row| row.as_array().cloned().unwrap_or_default()) {
+            assert!(n.as_i64().is_some_and(|mm| mm.abs() < 5_000), "{line}");
+        }
+    }
+}
+
+#[test]
 fn stream_rejects_bad_reply_options() {
-    for (flag, value) in [("--joints", "left-foot"), ("--joints", "512"), ("--decimals", "7"), ("--horizons", "5,x")] {
+    for (flag, value) in
+        [("--joints", "left-foot"), ("--joints", "512"), ("--decimals", "7"), ("--horizons", "5,x"), ("--unit", "cm")]
+    {
         let out = Command::new(env!("CARGO_BIN_EXE_intentmotion"))
             .args(["stream", "--port", "tcp:127.0.0.1:1", "--synthetic", "0", flag, value])
             .output()

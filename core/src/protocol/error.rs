@@ -86,7 +86,7 @@ impl fmt::Display for ProtocolError {
             Self::LineTooLong { limit } => write!(f, "line longer than {limit} bytes, dropped"),
             Self::Malformed(error) => write!(f, "not a message: {error}"),
             Self::UnknownField => f.write_str(
-                "unknown field; the fields are t, joints, valid, cmd, intention, frames, select, horizons, decimals",
+                "unknown field; the fields are t, joints, valid, cmd, intention, frames, select, horizons, decimals, unit",
             ),
             Self::DuplicateField { field } => write!(f, "field {field} given twice"),
             Self::MissingField { field } => write!(f, "a frame needs field {field}"),

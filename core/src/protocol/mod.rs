@@ -13,14 +13,15 @@
 //! | `{"t":1234,"joints":[x0,y0,z0,…,x8,y8,z8],"valid":511}` | one tracker frame: `t` ms (u64, strictly increasing), 27 numbers in metres (`3 * joint + axis`, joints as in [`JOINT_NAMES`](crate::JOINT_NAMES)), `valid` optional bit mask of tracked joints (default 511 = all) | `{"ok":"frame","have":37,"valid":511}`: usable frames (50 = ready) and the joints accepted as observed |
 //! | `{"cmd":"predict","intention":0}` | next 10 frames for intention 0 (collaborative) or 1 | `{"prediction":[[27 numbers] × 10],"intention":0}` |
 //! | `{"cmd":"predict","intention":1,"frames":25}` | 25 frames (`frames`: 10 or 25, default 10): one forward of a one-shot predictor, a 3-step rollout of a 10-frame one | `{"prediction":[[…] × 25],"intention":1}` |
-//! | `{"cmd":"predict","frames":25,"select":64,"horizons":[5,10,15,20,25],"decimals":3}` | compact reply options of any predict command, each optional: `select` a joint mask (1..=511, default 511) of the joints written, `horizons` the predicted frame numbers written (strictly increasing, 1..=`frames`; default all), `decimals` fixed decimals 0..=6 for every number (default: shortest round trip) | `{"prediction":[[0.412,-0.118,1.093],…],"intention":1}`: per frame (the 5th, 10th, …) x, y, z of each selected joint in joint order (here the right wrist), 3 decimals |
+//! | `{"cmd":"predict","frames":25,"select":64,"horizons":[5,10,15,20,25],"decimals":3}` | compact reply options of any predict command, each optional: `select` a joint mask (1..=511, default 511) of the joints written, `horizons` the predicted frame numbers written (strictly increasing, 1..=`frames`; default all), `decimals` fixed decimals 0..=6 for every number (default: shortest round trip), `unit` `"m"` (default) or `"mm"` (millimetres: the value × 1000, with 0 decimals unless `decimals` is given) | `{"prediction":[[0.412,-0.118,1.093],…],"intention":1}`: per frame (the 5th, 10th, …) x, y, z of each selected joint in joint order (here the right wrist), 3 decimals; with `"unit":"mm"` and no `decimals`: `[[412,-118,1093],…]` |
 //! | `{"cmd":"predict"}` (optionally `"frames":25`) | the pipeline: the classifier labels the observed window, the predictor predicts with that label (each model runs once; with [`Session::with_classifier_every`] the verdict is reused for up to k frames) | `{"prediction":[…],"intention":1}` |
 //! | `{"cmd":"classify"}` | intention of the current window | `{"intention":1,"logits":[-0.3,1.2]}` |
 //! | `{"cmd":"reset"}` | forget all frames | `{"ok":"reset"}` |
 //! | anything rejected | | `{"error":"out_of_order","detail":"timestamp 1200 ms is not after the last one, 1234 ms"}` |
 //!
 //! Reply numbers are the shortest decimal that reads back as the same `f32` bits, or with
-//! `decimals` the value rounded to that many decimals (`{:.3}`: `-0.000` for -0.0004; a number of
+//! `decimals` (or `"unit":"mm"`, whose `f32` product `value * 1000.0` is written) the value
+//! rounded to that many decimals (`{:.3}`: `-0.000` for -0.0004; a number of
 //! magnitude 1e8 or more stays shortest, so none is longer than [`F32_TEXT_MAX`]). The joint mask
 //! is `select`, not `joints`: serde-json-core cannot read a field that is an array in a frame and
 //! a number in a command. Field order is
@@ -37,12 +38,12 @@
 //! | code | cause |
 //! |---|---|
 //! | `line_too_long` | more than [`LINE_CAPACITY`] bytes before the newline ([`LineBuffer`]) |
-//! | `malformed` | not one JSON object of the right types: torn line, `NaN`/`Infinity` tokens, negative `t` or `decimals`, `horizons` not an array of integers, trailing bytes, an unknown field's value nested more than [`MAX_SKIP_DEPTH`] deep |
-//! | `unknown_field`, `duplicate_field` | a key other than `t joints valid cmd intention frames select horizons decimals`, or one given twice |
+//! | `malformed` | not one JSON object of the right types: torn line, `NaN`/`Infinity` tokens, negative `t` or `decimals`, a `unit` that is not a string, `horizons` not an array of integers, trailing bytes, an unknown field's value nested more than [`MAX_SKIP_DEPTH`] deep |
+//! | `unknown_field`, `duplicate_field` | a key other than `t joints valid cmd intention frames select horizons decimals unit`, or one given twice |
 //! | `missing_field`, `unexpected_field` | a frame without `t` or `joints`; a field that does not belong to the message (`valid` in a command, `decimals` in a frame or `classify`) |
 //! | `wrong_length` | `joints` does not hold 27 numbers |
 //! | `bad_number` | a joint value that is not a finite `f32`: `null`, or beyond ±3.4e38 |
-//! | `bad_value` | unknown `cmd`, `intention` not 0/1, `frames` not 10/25, `decimals` above 6, `select` 0 or above 511, `horizons` empty, not increasing, 0, or beyond `frames` |
+//! | `bad_value` | unknown `cmd`, `intention` not 0/1, `frames` not 10/25, `decimals` above 6, `unit` not `"m"`/`"mm"`, `select` 0 or above 511, `horizons` empty, not increasing, 0, or beyond `frames` |
 //! | `bad_mask` | `valid` ≥ 512 |
 //! | `out_of_order` | `t` not after the last accepted frame |
 //! | `not_ready` | a command before 50 usable frames |
@@ -79,6 +80,9 @@ mod test_lines;
 
 pub use error::ProtocolError;
 pub use line_buffer::{LINE_CAPACITY, LineBuffer};
-pub use reply::{F32_TEXT_MAX, REPLY_CAPACITY, ReplyFormat, ReplyTooLong, Response, write_reply};
+pub use reply::{
+    F32_TEXT_MAX, REPLY_CAPACITY, ReplyFormat, ReplyTooLong, Response, SHORT_REPLY_CAPACITY, write_reply,
+    write_reply_to,
+};
 pub use request::{MAX_SKIP_DEPTH, Query, Request};
 pub use session::Session;

@@ -30,6 +30,9 @@ pub struct ReplyFormat {
     /// `None`: the shortest decimal that reads back as the same `f32`. A number of magnitude
     /// [`ReplyFormat::FIXED_LIMIT`] or more is written shortest either way.
     pub decimals: Option<u8>,
+    /// Numbers in millimetres (the `f32` value × 1000, with 0 decimals unless `decimals` says
+    /// otherwise) instead of metres.
+    pub millimetres: bool,
     /// The joints written in each frame, bit `j` = joint `j` (x, y, z each, in joint order).
     pub joints: u16,
     /// The predicted frames written, bit `n - 1` = frame `n` (in order).
@@ -38,13 +41,14 @@ pub struct ReplyFormat {
 
 impl ReplyFormat {
     /// Every number of every frame, shortest round-trip text: the reply without options.
-    pub const FULL: Self = Self { decimals: None, joints: ALL_JOINTS, horizons: Self::ALL_HORIZONS };
+    pub const FULL: Self =
+        Self { decimals: None, millimetres: false, joints: ALL_JOINTS, horizons: Self::ALL_HORIZONS };
     /// The most decimals a command can ask for (micrometres).
     pub const MAX_DECIMALS: u8 = 6;
     /// Bits 0..25: every predicted frame.
     pub const ALL_HORIZONS: u32 = 0x01ff_ffff;
-    /// Numbers this large (metres) are written shortest even with `decimals`, so that no number
-    /// is longer than [`F32_TEXT_MAX`]: `-99999992.000000` is 16 characters.
+    /// Numbers this large (in the reply's unit) are written shortest even with `decimals`, so
+    /// that no number is longer than [`F32_TEXT_MAX`]: `-99999992.000000` is 16 characters.
     pub const FIXED_LIMIT: f32 = 1e8;
 }
 
@@ -53,6 +57,11 @@ impl Default for ReplyFormat {
         Self::FULL
     }
 }
+
+/// Longest reply line other than a prediction, bytes: the buffer [`write_reply_to`] needs. The
+/// longest is an `invalid_window` error naming an implausible `f32::MAX` (about 200 bytes with
+/// 64-bit indices).
+pub const SHORT_REPLY_CAPACITY: usize = 256;
 
 /// The outcome of an accepted request.
 #[derive(Clone, Debug, PartialEq)]
@@ -102,6 +111,28 @@ pub fn write_reply(result: &Result<Response<'_>, ProtocolError>, reply: &mut [u8
     len.checked_add(1).ok_or(too_long)
 }
 
+/// [`write_reply`] to `out` (a UART), the same bytes: a prediction goes out number by number as
+/// it is formatted, so only the other replies need a buffer, `scratch` of
+/// [`SHORT_REPLY_CAPACITY`] bytes instead of [`REPLY_CAPACITY`].
+///
+/// # Errors
+/// [`fmt::Error`] if `out` fails (the line is then cut short), or if `scratch` is shorter than a
+/// reply that is not a prediction (never with [`SHORT_REPLY_CAPACITY`] bytes; nothing is then
+/// written).
+pub fn write_reply_to<W: fmt::Write>(
+    result: &Result<Response<'_>, ProtocolError>,
+    scratch: &mut [u8],
+    out: &mut W,
+) -> fmt::Result {
+    if let Ok(Response::Prediction { frames, intention, format }) = result {
+        write_prediction(out, frames, *intention, *format)?;
+        return out.write_char('\n');
+    }
+    let len = write_reply(result, scratch).map_err(|_| fmt::Error)?;
+    // serde-json-core writes UTF-8 (the detail texts are `str`s).
+    out.write_str(scratch.get(..len).and_then(|line| core::str::from_utf8(line).ok()).ok_or(fmt::Error)?)
+}
+
 #[derive(Serialize)]
 struct FrameReply {
     ok: &'static str,
@@ -110,7 +141,7 @@ struct FrameReply {
 }
 
 /// Writes `{"prediction":[[…],…],"intention":I}`: the frames and joints of `format`, each
-/// number as `format` says. Without options the same text as serde-json-core writes for
+/// number as `format` says (in millimetres: the `f32` product `value × 1000`). Without options the same text as serde-json-core writes for
 /// `{prediction: frames, intention}`.
 fn write_prediction<W: fmt::Write>(
     w: &mut W,
@@ -118,6 +149,8 @@ fn write_prediction<W: fmt::Write>(
     intention: Intention,
     format: ReplyFormat,
 ) -> fmt::Result {
+    let (scale, decimals) =
+        if format.millimetres { (1000.0, format.decimals.or(Some(0))) } else { (1.0, format.decimals) };
     let chosen = |mask: u32, index: usize| {
         u32::try_from(index).ok().and_then(|i| mask.checked_shr(i)).is_some_and(|m| m & 1 == 1)
     };
@@ -130,7 +163,7 @@ fn write_prediction<W: fmt::Write>(
             if i > 0 {
                 w.write_char(',')?;
             }
-            write_number(w, *value, format.decimals)?;
+            write_number(w, value * scale, decimals)?;
         }
         w.write_char(']')?;
     }
@@ -275,6 +308,47 @@ mod tests {
         }
     }
 
+    /// `write_reply_to` writes what `write_reply` does, and the longest replies that are not
+    /// predictions fit [`SHORT_REPLY_CAPACITY`].
+    #[test]
+    fn a_reply_written_to_a_sink_is_the_buffered_one() {
+        use crate::error::WindowError;
+        use crate::stream::StreamError;
+        let frames = [[-1.0000001e-6f32; FEATURES]; ROLLOUT_FRAMES];
+        let compact = ReplyFormat { decimals: Some(3), joints: 64, horizons: 0b1_0001, millimetres: true };
+        let implausible = WindowError::Implausible { frame: usize::MAX, feature: usize::MAX, value: f32::MAX };
+        let results: [Result<Response<'_>, ProtocolError>; 9] = [
+            Ok(Response::Prediction {
+                frames: &frames,
+                intention: Intention::Collaborative,
+                format: ReplyFormat::FULL,
+            }),
+            Ok(Response::Prediction { frames: &frames[..10], intention: Intention::Collaborative, format: compact }),
+            Ok(Response::Frame(Pushed { have: usize::MAX, observed: 511, inserted: 0 })),
+            Ok(Response::Classification(Classification {
+                intention: Intention::NonCollaborative,
+                logits: [-1.0000001e-6, f32::MIN],
+            })),
+            Ok(Response::Reset),
+            Err(ProtocolError::Stream(StreamError::Invalid(implausible))),
+            Err(ProtocolError::Stream(StreamError::OutOfOrder { last: u64::MAX, got: u64::MAX })),
+            Err(ProtocolError::Malformed(serde_json_core::de::Error::TrailingComma)),
+            Err(ProtocolError::UnknownField),
+        ];
+        for result in &results {
+            let mut streamed = String::new();
+            let mut scratch = [0u8; SHORT_REPLY_CAPACITY];
+            write_reply_to(result, &mut scratch, &mut streamed).unwrap();
+            assert_eq!(streamed, text(result));
+            if !matches!(result, Ok(Response::Prediction { .. })) {
+                assert!(streamed.len() <= SHORT_REPLY_CAPACITY, "{streamed}");
+            }
+        }
+        let mut out = String::new();
+        assert_eq!(write_reply_to(&results[5], &mut [0u8; 50], &mut out), Err(fmt::Error));
+        assert_eq!(out, "", "a reply that does not fit its buffer is not written at all");
+    }
+
     #[test]
     fn compact_predictions_have_the_exact_text() {
         let frames: [Frame; 3] = [
@@ -300,17 +374,35 @@ mod tests {
         );
         // Nose of frame 2 at 3 decimals: -0.0 and -0.00045 are -0.000, -0.0009 is -0.001.
         assert_eq!(
-            prediction(ReplyFormat { decimals: Some(3), joints: 1, horizons: 0b10 }),
+            prediction(ReplyFormat { decimals: Some(3), joints: 1, horizons: 0b10, ..full }),
             "{\"prediction\":[[-0.000,-0.000,-0.001]],\"intention\":0}\n"
         );
         // 0 decimals; 2e8 is beyond the fixed range (shortest), infinity is null.
         assert_eq!(
-            prediction(ReplyFormat { decimals: Some(0), joints: 1, horizons: 0b101 }),
+            prediction(ReplyFormat { decimals: Some(0), joints: 1, horizons: 0b101, ..full }),
             "{\"prediction\":[[-1,-1,-1],[200000000.0,null,0]],\"intention\":0}\n"
         );
         assert_eq!(
-            prediction(ReplyFormat { decimals: Some(2), joints: 2, horizons: 1 }),
+            prediction(ReplyFormat { decimals: Some(2), joints: 2, horizons: 1, ..full }),
             "{\"prediction\":[[-1.00,-0.90,-0.80]],\"intention\":0}\n"
         );
+        // Millimetres: whole ones by default, 1e5 m is 1e8 mm (beyond the fixed range), -0.0 mm is -0;
+        // the f32 products round as they are (-0.45 mm is -0.44999998: -0.4).
+        let mm = ReplyFormat { millimetres: true, joints: 3, horizons: 0b11, ..full };
+        assert_eq!(
+            prediction(mm),
+            "{\"prediction\":[[-1300,-1200,-1100,-1000,-900,-800],[-0,-0,-1,-1,-2,-2]],\"intention\":0}\n"
+        );
+        assert_eq!(
+            prediction(ReplyFormat { decimals: Some(1), horizons: 0b10, ..mm }),
+            "{\"prediction\":[[-0.0,-0.4,-0.9,-1.4,-1.8,-2.2]],\"intention\":0}\n"
+        );
+        let far = [[1e5f32; FEATURES]];
+        let far = text(&Ok(Response::Prediction {
+            frames: &far,
+            intention: Intention::Collaborative,
+            format: ReplyFormat { joints: 1, ..mm },
+        }));
+        assert_eq!(far, "{\"prediction\":[[100000000.0,100000000.0,100000000.0]],\"intention\":0}\n");
     }
 }

@@ -65,6 +65,7 @@ struct Message<'a> {
     intention: Option<u64>,
     frames: Option<u64>,
     decimals: Option<u64>,
+    unit: Option<&'a str>,
     select: Option<u64>,
     horizons: Option<Horizons>,
     unknown: bool,
@@ -85,6 +86,7 @@ impl Message<'_> {
             ("intention", self.intention.is_some()),
             ("frames", self.frames.is_some()),
             ("decimals", self.decimals.is_some()),
+            ("unit", self.unit.is_some()),
             ("select", self.select.is_some()),
             ("horizons", self.horizons.is_some()),
         ];
@@ -111,7 +113,7 @@ impl Message<'_> {
                     Some(25) => true,
                     Some(_) => return Err(ProtocolError::BadValue { field: "frames", expected: "10 or 25" }),
                 };
-                let format = reply_format(self.decimals, self.select, self.horizons, rollout)?;
+                let format = reply_format(self.decimals, self.unit, self.select, self.horizons, rollout)?;
                 Ok(Request::Query(Query::Predict { intention, rollout, format }))
             }
             "classify" | "reset" => {
@@ -123,10 +125,11 @@ impl Message<'_> {
     }
 }
 
-/// The predict command's `decimals`, `select` and `horizons`, checked (`horizons` against the
-/// frames asked for: 25 if `rollout`, else 10).
+/// The predict command's `decimals`, `unit`, `select` and `horizons`, checked (`horizons`
+/// against the frames asked for: 25 if `rollout`, else 10).
 fn reply_format(
     decimals: Option<u64>,
+    unit: Option<&str>,
     select: Option<u64>,
     horizons: Option<Horizons>,
     rollout: bool,
@@ -157,7 +160,12 @@ fn reply_format(
             });
         }
     };
-    Ok(ReplyFormat { decimals, joints, horizons })
+    let millimetres = match unit {
+        None | Some("m") => false,
+        Some("mm") => true,
+        Some(_) => return Err(ProtocolError::BadValue { field: "unit", expected: "m or mm" }),
+    };
+    Ok(ReplyFormat { decimals, millimetres, joints, horizons })
 }
 
 /// The first present field of `fields` as [`ProtocolError::UnexpectedField`].
@@ -265,6 +273,7 @@ impl<'de> Deserialize<'de> for Message<'de> {
                         "intention" => put(&mut m.intention, map.next_value()?, "intention", &mut m.duplicate),
                         "frames" => put(&mut m.frames, map.next_value()?, "frames", &mut m.duplicate),
                         "decimals" => put(&mut m.decimals, map.next_value()?, "decimals", &mut m.duplicate),
+                        "unit" => put(&mut m.unit, map.next_value()?, "unit", &mut m.duplicate),
                         "select" => put(&mut m.select, map.next_value()?, "select", &mut m.duplicate),
                         "horizons" => put(&mut m.horizons, map.next_value()?, "horizons", &mut m.duplicate),
                         _ => {
@@ -401,10 +410,12 @@ mod tests {
         assert_eq!(format(r#"{"cmd":"predict","decimals":0}"#), ReplyFormat { decimals: Some(0), ..all });
         assert_eq!(format(r#"{"cmd":"predict","select":64}"#), ReplyFormat { joints: 64, ..all });
         assert_eq!(format(r#"{"cmd":"predict","select":511}"#), all);
+        assert_eq!(format(r#"{"cmd":"predict","unit":"m"}"#), all);
+        assert_eq!(format(r#"{"cmd":"predict","unit":"mm"}"#), ReplyFormat { millimetres: true, ..all });
         let every5 = (1 << 4) | (1 << 9) | (1 << 14) | (1 << 19) | (1 << 24);
         assert_eq!(
             format(r#"{"horizons":[5,10,15,20,25],"select":1,"frames":25,"cmd":"predict","decimals":6}"#),
-            ReplyFormat { decimals: Some(6), joints: 1, horizons: every5 }
+            ReplyFormat { decimals: Some(6), joints: 1, horizons: every5, ..all }
         );
         assert_eq!(format(r#"{"cmd":"predict","horizons":[1,10]}"#), ReplyFormat { horizons: 1 | 1 << 9, ..all });
         let all25 = format(&format!(
@@ -435,6 +446,8 @@ mod tests {
             (r#"{"cmd":"predict","frames":25,"horizons":[26]}"#, horizons.clone()),
             (r#"{"cmd":"predict","frames":25,"horizons":[1,99999999999999]}"#, horizons),
             (r#"{"cmd":"classify","decimals":3}"#, ProtocolError::UnexpectedField { field: "decimals" }),
+            (r#"{"cmd":"predict","unit":"cm"}"#, bad("unit", "m or mm")),
+            (r#"{"cmd":"reset","unit":"mm"}"#, ProtocolError::UnexpectedField { field: "unit" }),
             (r#"{"cmd":"reset","select":64}"#, ProtocolError::UnexpectedField { field: "select" }),
             (r#"{"cmd":"predict","select":64,"select":1}"#, ProtocolError::DuplicateField { field: "select" }),
         ];
@@ -449,6 +462,7 @@ mod tests {
             r#"{"cmd":"predict","horizons":5}"#,
             r#"{"cmd":"predict","horizons":[1.5]}"#,
             r#"{"cmd":"predict","select":[6]}"#,
+            r#"{"cmd":"predict","unit":1000}"#,
         ] {
             assert!(matches!(error(line), ProtocolError::Malformed(_)), "{line}");
         }

@@ -5,13 +5,14 @@ use crate::classifier::Classification;
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
 use crate::element::Element;
 use crate::predictor::RolloutScratch;
-use crate::stream::{FrameStream, StreamConfig, StreamError};
+use crate::stream::{FrameStream, StreamConfig};
 use crate::weights::{ClassifierWeights, PredictorWeights};
 use crate::window::Window;
 
-/// A [`FrameStream`] plus the models and working memory to answer requests (about 40 KB, most
-/// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). Answering a 25-frame
-/// pipeline command takes about 16 KB of stack on a Cortex-M4F, 5.4 KB of it the [`Window`].
+/// A [`FrameStream`] plus the models and working memory to answer requests (about 36 KB, most
+/// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). A command reads the
+/// stream's own [`Window`], borrowed (a copy would be 5.4 KB more stack); the board firmware's
+/// peak stack, a 25-frame pipeline command with int8 tables, is 21.8 KB.
 #[derive(Clone, Debug)]
 pub struct Session<'w, P: Element, C: Element> {
     predictor: &'w PredictorWeights<P>,
@@ -95,10 +96,11 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
                 Ok(Response::Frame(pushed))
             }
             Request::Query(query) => {
-                // Borrowed from the `Result`: moving it out would put a second 5.4 KB copy on the stack.
-                let window = Window::new(*self.stream.ready_frames()?);
-                let window = window.as_ref().map_err(|e| StreamError::Invalid(*e))?;
-                Ok(self.answer(query, window))
+                // The stream's own window, borrowed: a copy would put 5.4 KB more on the stack.
+                let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict } = self;
+                let window = stream.ready_window()?;
+                let work = Work { scratch, prediction, verdict };
+                Ok(work.answer((*predictor, *classifier, *classifier_every), query, window))
             }
             Request::Reset => {
                 self.stream.reset();
@@ -107,10 +109,27 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
         }
     }
+}
 
-    fn answer(&mut self, query: Query, window: &Window) -> Response<'_> {
-        let (predictor, classifier, every) = (self.predictor, self.classifier, self.classifier_every);
-        let Self { scratch, prediction, verdict, .. } = self;
+/// The working memory of a [`Session`] that a command writes, borrowed apart from its stream
+/// (whose window the command reads).
+struct Work<'s> {
+    scratch: &'s mut RolloutScratch,
+    prediction: &'s mut [Frame; ROLLOUT_FRAMES],
+    verdict: &'s mut Option<(Classification, u8)>,
+}
+
+impl<'s> Work<'s> {
+    /// Answers `query` on `window` with `models`: the predictor, the classifier and the
+    /// session's `classifier_every`.
+    fn answer<P: Element, C: Element>(
+        self,
+        models: (&PredictorWeights<P>, &ClassifierWeights<C>, u8),
+        query: Query,
+        window: &Window,
+    ) -> Response<'s> {
+        let (predictor, classifier, every) = models;
+        let Self { scratch, prediction, verdict } = self;
         let (intention, rollout, format) = match query {
             Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
             Query::Predict { intention, rollout, format } => (intention, rollout, format),
@@ -145,6 +164,7 @@ mod tests {
     use super::super::test_lines::{frame, frame_line};
     use super::super::{REPLY_CAPACITY, ReplyFormat};
     use super::*;
+    use crate::stream::StreamError;
     use crate::window::Intention;
     use crate::{FRAMES_IN, stream::Slot};
 
@@ -353,7 +373,7 @@ mod tests {
         let mut session = ready(&models);
         let window = session.stream().window().unwrap();
         let expected = models.predictor.rollout(&window, Intention::Collaborative, &mut RolloutScratch::new());
-        let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1 };
+        let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1, millimetres: true };
         let request =
             Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true, format });
         assert_eq!(

@@ -7,9 +7,12 @@
 //! semihosting (which would stop a board without a debugger). Tested under QEMU only.
 //!
 //! The weight tables are the `intentmotion` crate's (int8 by default here, see
-//! `.cargo/config.toml`); the [`Session`] (35.7 KB), the line buffer and the reply buffer are
-//! `static`s in `.bss` (48.3 KB in all), so the stack only holds what one command needs (25.7 KB
-//! for a 25-frame pipeline command with int8 tables, as `firmware-example` measures it).
+//! `.cargo/config.toml`); the [`Session`] (35.7 KB), the line buffer (1 KB) and a buffer for the
+//! short replies ([`SHORT_REPLY_CAPACITY`]) are `static`s in `.bss`, so the stack only holds what
+//! one command needs. A prediction reply is not buffered: [`write_reply_to`] formats it number by
+//! number straight into USART1 (the same bytes as a buffered [`write_reply`](intentmotion::protocol::write_reply),
+//! without its 11.5 KB buffer). At reset the free RAM is painted ([`stack::paint`]), so that
+//! `e2e.sh` can read the peak stack from a RAM dump.
 //!
 //! Real hardware: the USART runs from the 16 MHz reset clock (no PLL setup), so a 25-frame
 //! pipeline command (20.3 M cycles, see the README) takes about 1.3 s, and bytes that arrive
@@ -19,12 +22,13 @@
 #![no_std]
 #![no_main]
 
+mod stack;
 mod usart;
 
 use core::mem::MaybeUninit;
 
 use cortex_m_rt::entry;
-use intentmotion::protocol::{LINE_CAPACITY, LineBuffer, REPLY_CAPACITY, Session, write_reply};
+use intentmotion::protocol::{LINE_CAPACITY, LineBuffer, SHORT_REPLY_CAPACITY, Session, write_reply_to};
 use intentmotion::stream::StreamConfig;
 use intentmotion::{CLASSIFIER, PREDICTOR, Storage};
 
@@ -42,8 +46,9 @@ fn main() -> ! {
     // cortex-m-rt turns these into `&'static mut` references: in .bss, not on the stack.
     static mut SESSION: MaybeUninit<BoardSession> = MaybeUninit::uninit();
     static mut LINES: LineBuffer<LINE_CAPACITY> = LineBuffer::new();
-    static mut REPLY: [u8; REPLY_CAPACITY] = [0; REPLY_CAPACITY];
+    static mut SHORT_REPLY: [u8; SHORT_REPLY_CAPACITY] = [0; SHORT_REPLY_CAPACITY];
 
+    stack::paint();
     let session = SESSION.write(Session::new(&PREDICTOR, &CLASSIFIER, StreamConfig::DEFAULT));
     let Some(mut serial) = Usart1::take(PCLK2_HZ, BAUD) else {
         // Unreachable: this is the only call.
@@ -53,10 +58,9 @@ fn main() -> ! {
         let byte = serial.read_byte();
         let Some(line) = LINES.push(byte) else { continue };
         let result = line.and_then(|line| session.handle(line));
-        // A reply always fits REPLY_CAPACITY bytes; were one too long, the line gets no reply.
-        if let Some(reply) = write_reply(&result, REPLY).ok().and_then(|n| REPLY.get(..n)) {
-            serial.write_all(reply);
-        }
+        // Writing to USART1 cannot fail, and every reply but a prediction fits SHORT_REPLY_CAPACITY
+        // bytes; were one too long, the line would get no reply.
+        let _ = write_reply_to(&result, SHORT_REPLY, &mut serial);
     }
 }
 

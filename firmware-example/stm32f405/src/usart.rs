@@ -1,5 +1,5 @@
-//! A polled driver for USART1 of the STM32F405 (RM0090 §30), by volatile register access: the
-//! firmware's only `unsafe` code.
+//! A polled driver for USART1 of the STM32F405 (RM0090 §30), by volatile register access: with
+//! `stack.rs`, the firmware's only `unsafe` code.
 //!
 //! USART1 is what QEMU's netduinoplus2 connects to its first `-serial` (its SoC maps
 //! `serial_hd(0)` to the USART at 0x4001_1000). QEMU's model has no baud rate and applies flow
@@ -98,5 +98,13 @@ impl Usart1 {
             while Register::USART1_SR.read() & SR_TXE == 0 {}
             Register::USART1_DR.write(u32::from(byte));
         }
+    }
+}
+
+/// Text goes out as it is written (a reply line, piece by piece); never fails.
+impl core::fmt::Write for Usart1 {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        self.write_all(s.as_bytes());
+        Ok(())
     }
 }

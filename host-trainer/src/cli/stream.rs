@@ -5,9 +5,10 @@
 //! Each frame goes out as a frame line (`{"t":ms,"joints":[…]}`, `t` = 33/34 ms steps from 0;
 //! values shortest, or with `--decimals`) at `--rate` frames per second; after every
 //! `--every`-th frame, once 50 frames are in, a pipeline command (`{"cmd":"predict","frames":F}`:
-//! the device's classifier picks the intention; with `--decimals`, `--joints` and `--horizons`
-//! its compact reply options `decimals`, `select` and `horizons`). The client waits for each reply before it sends the next line: a polled UART on
-//! a busy microcontroller drops the bytes that arrive while it predicts. Every prediction reply
+//! the device's classifier picks the intention; with `--decimals`, `--unit`, `--joints` and
+//! `--horizons` its compact reply options `decimals`, `unit`, `select` and `horizons`). The
+//! client waits for each reply before it sends the next line: a polled UART on a busy
+//! microcontroller drops the bytes that arrive while it predicts. Every prediction reply
 //! is written to stdout as `{"frame":k,"latency_us":µs,"reply":{…}}` (with `"match":bool` under
 //! a reference), then a summary line, which ends with the wire budget: the mean bytes of each
 //! kind of line and the link utilisation they make at `--rate` (30 Hz for `--rate 0`).
@@ -15,7 +16,9 @@
 //! A lost reply (timeout, or the link dropped) is counted and the link is reopened with backoff;
 //! the device and the reference are then reset (`{"cmd":"reset"}`) and the stream starts over
 //! from the next frame. The same handshake opens every connection: a firmware drops what it
-//! receives before it has set up its UART.
+//! receives before it has set up its UART. An error reply to a line the reference accepted (the
+//! line was damaged on the way) counts as an error, not a mismatch, and the reference undoes the
+//! line, as the device did.
 //!
 //! `--port` is `tcp:HOST:PORT`, or a serial device opened at `--baud` through the `serialport`
 //! crate (8N1, no flow control), e.g. the pseudo-terminal of QEMU's `-serial pty`.
@@ -101,6 +104,9 @@ pub struct Args {
     /// (`"decimals":N`); default: shortest round-trip text both ways.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(0..=6))]
     decimals: Option<u8>,
+    /// The prediction reply's unit (`"unit":"mm"`: whole millimetres unless --decimals says otherwise).
+    #[arg(long, default_value = "m", value_parser = ["m", "mm"])]
+    unit: String,
     /// The joints of the prediction reply (`"select":MASK`): all, right-hand, or a mask 1..=511.
     #[arg(long, value_name = "JOINTS", default_value = "all", value_parser = parse_joints)]
     joints: u16,
@@ -296,6 +302,9 @@ fn predict_line(args: &Args) -> String {
     }
     if let Some(d) = args.decimals {
         line += &format!(",\"decimals\":{d}");
+    }
+    if args.unit != "m" {
+        line += &format!(",\"unit\":\"{}\"", args.unit);
     }
     line + "}"
 }
