@@ -5,13 +5,14 @@ use crate::classifier::Classification;
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
 use crate::element::Element;
 use crate::predictor::RolloutScratch;
-use crate::stream::{FrameStream, StreamConfig, StreamError};
+use crate::stream::{FrameStream, StreamConfig};
 use crate::weights::{ClassifierWeights, PredictorWeights};
 use crate::window::Window;
 
-/// A [`FrameStream`] plus the models and working memory to answer requests (about 40 KB, most
-/// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). Answering a 25-frame
-/// pipeline command takes about 16 KB of stack on a Cortex-M4F, 5.4 KB of it the [`Window`].
+/// A [`FrameStream`] plus the models and working memory to answer requests (about 36 KB, most
+/// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). A command reads the
+/// stream's own [`Window`], borrowed (a copy would be 5.4 KB more stack); the board firmware's
+/// peak stack, a 25-frame pipeline command with int8 tables, is 21.8 KB.
 #[derive(Clone, Debug)]
 pub struct Session<'w, P: Element, C: Element> {
     predictor: &'w PredictorWeights<P>,
@@ -95,10 +96,11 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
                 Ok(Response::Frame(pushed))
             }
             Request::Query(query) => {
-                // Borrowed from the `Result`: moving it out would put a second 5.4 KB copy on the stack.
-                let window = Window::new(*self.stream.ready_frames()?);
-                let window = window.as_ref().map_err(|e| StreamError::Invalid(*e))?;
-                Ok(self.answer(query, window))
+                // The stream's own window, borrowed: a copy would put 5.4 KB more on the stack.
+                let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict } = self;
+                let window = stream.ready_window()?;
+                let work = Work { scratch, prediction, verdict };
+                Ok(work.answer((*predictor, *classifier, *classifier_every), query, window))
             }
             Request::Reset => {
                 self.stream.reset();
@@ -107,13 +109,30 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
         }
     }
+}
 
-    fn answer(&mut self, query: Query, window: &Window) -> Response<'_> {
-        let (predictor, classifier, every) = (self.predictor, self.classifier, self.classifier_every);
-        let Self { scratch, prediction, verdict, .. } = self;
-        let (intention, rollout) = match query {
+/// The working memory of a [`Session`] that a command writes, borrowed apart from its stream
+/// (whose window the command reads).
+struct Work<'s> {
+    scratch: &'s mut RolloutScratch,
+    prediction: &'s mut [Frame; ROLLOUT_FRAMES],
+    verdict: &'s mut Option<(Classification, u8)>,
+}
+
+impl<'s> Work<'s> {
+    /// Answers `query` on `window` with `models`: the predictor, the classifier and the
+    /// session's `classifier_every`.
+    fn answer<P: Element, C: Element>(
+        self,
+        models: (&PredictorWeights<P>, &ClassifierWeights<C>, u8),
+        query: Query,
+        window: &Window,
+    ) -> Response<'s> {
+        let (predictor, classifier, every) = models;
+        let Self { scratch, prediction, verdict } = self;
+        let (intention, rollout, format) = match query {
             Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
-            Query::Predict { intention, rollout } => (intention, rollout),
+            Query::Predict { intention, rollout, format } => (intention, rollout, format),
         };
         // The pipeline: the classifier labels the observed window (or, with `classifier_every`
         // above 1, its verdict of fewer frames ago is reused), then one prediction with that label. The
@@ -136,15 +155,16 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
         }
         let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
-        Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention }
+        Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention, format }
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::super::REPLY_CAPACITY;
     use super::super::test_lines::{frame, frame_line};
+    use super::super::{REPLY_CAPACITY, ReplyFormat};
     use super::*;
+    use crate::stream::StreamError;
     use crate::window::Intention;
     use crate::{FRAMES_IN, stream::Slot};
 
@@ -238,6 +258,10 @@ mod tests {
             (r#"{"cmd":"dance"}"#.into(), "bad_value"),
             (r#"{"cmd":"predict","intention":2}"#.into(), "bad_value"),
             (r#"{"cmd":"predict","frames":30}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","decimals":9}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","select":0}"#.into(), "bad_value"),
+            (r#"{"cmd":"predict","horizons":[12]}"#.into(), "bad_value"),
+            (r#"{"cmd":"classify","horizons":[1]}"#.into(), "unexpected_field"),
         ];
         let before = session.stream().clone();
         for (line, code) in &cases {
@@ -291,6 +315,27 @@ mod tests {
         assert_eq!(text, expected);
     }
 
+    /// The options pick numbers of the full reply and round them; the models run as without.
+    #[test]
+    fn compact_replies_are_the_full_ones_cut_and_rounded() {
+        let models = models();
+        let mut session = ready(&models);
+        let (full, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":1,"frames":25}"#));
+        let compact = reply(
+            &mut session,
+            r#"{"cmd":"predict","intention":1,"frames":25,"select":65,"horizons":[5,25],"decimals":3}"#,
+        );
+        let row = |f: &Frame| {
+            let xyz = [f[0], f[1], f[2], f[18], f[19], f[20]];
+            format!("[{}]", xyz.map(|v| format!("{v:.3}")).join(","))
+        };
+        assert_eq!(
+            compact,
+            format!("{{\"prediction\":[{},{}],\"intention\":{label}}}\n", row(&full[4]), row(&full[24]))
+        );
+        assert!(compact.len() * 10 < reply(&mut session, r#"{"cmd":"predict","intention":1,"frames":25}"#).len());
+    }
+
     /// With `with_classifier_every(3)`, pipeline commands reuse the verdict while it is younger
     /// than 3 accepted frames, and classify again after that; the predictions equal the
     /// predictor's with the verdict's label, as without the setting.
@@ -328,10 +373,12 @@ mod tests {
         let mut session = ready(&models);
         let window = session.stream().window().unwrap();
         let expected = models.predictor.rollout(&window, Intention::Collaborative, &mut RolloutScratch::new());
-        let request = Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true });
+        let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1, millimetres: true };
+        let request =
+            Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true, format });
         assert_eq!(
             session.execute(request),
-            Ok(Response::Prediction { frames: &expected[..], intention: Intention::Collaborative })
+            Ok(Response::Prediction { frames: &expected[..], intention: Intention::Collaborative, format })
         );
     }
 
