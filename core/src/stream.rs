@@ -67,11 +67,13 @@ pub const ALL_JOINTS: u16 = (1 << JOINTS) - 1;
 pub struct StreamConfig {
     period_ms: u32,
     max_gap: usize,
+    intention_hold: u8,
 }
 
 impl StreamConfig {
-    /// 30 Hz (33 ms) frames, joints bridged for up to 5 missing slots (0.17 s).
-    pub const DEFAULT: Self = Self { period_ms: 33, max_gap: 5 };
+    /// 30 Hz (33 ms) frames, joints bridged for up to 5 missing slots (0.17 s), every verdict
+    /// of the classifier acted on as it comes (intention hold 1).
+    pub const DEFAULT: Self = Self { period_ms: 33, max_gap: 5, intention_hold: 1 };
 
     /// A frame period of `period_ms` and bridged runs of up to `max_gap` slots.
     ///
@@ -84,8 +86,23 @@ impl StreamConfig {
         } else if max_gap >= FRAMES_IN {
             Err(ConfigError::GapTooLong { max_gap })
         } else {
-            Ok(Self { period_ms, max_gap })
+            Ok(Self { period_ms, max_gap, intention_hold: 1 })
         }
+    }
+
+    /// The same configuration whose pipeline commands act on a new intention only after the
+    /// classifier gave it `hold` times in a row (a [`VerdictFilter`](crate::verdict::VerdictFilter);
+    /// 0 or 1: every verdict as it comes). A flicker shorter than `hold` verdicts never reaches the
+    /// robot; a real change reaches it `hold − 1` verdicts late (README: measured delays and flips).
+    #[must_use]
+    pub const fn with_intention_hold(mut self, hold: u8) -> Self {
+        self.intention_hold = if hold == 0 { 1 } else { hold };
+        self
+    }
+
+    /// Consecutive verdicts a new intention needs (1: no filtering).
+    pub const fn intention_hold(self) -> u8 {
+        self.intention_hold
     }
 
     /// The frame period, milliseconds.

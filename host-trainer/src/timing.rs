@@ -10,7 +10,10 @@
 //! | detection delay | first `t` whose (filtered) verdict is 1, minus `t*`, in frames | about −5: a window's label is the mode of the next 10 frames' labels ([`crate::data::windows`]), so it turns 1 five frames before `t*` |
 //! | missed | trials with a release whose verdict never turns 1 | 0 |
 //! | flips | changes of the verdict over the trial | 1 with a release in the streamed frames, 0 without |
-//! | early alarms | trials whose verdict is 1 at some `t < t* − 15` (half a second early) | 0 |
+//! | early alarms | trials whose verdict is 1 at some `t < t* − 15` (half a second early), or at all without a release | 0 |
+//!
+//! A trial labelled non-collaborative from before its first window's last frame has no release
+//! the stream could see: it counts for flips (ideal 0) only.
 
 use intentmotion_core::verdict::VerdictFilter;
 use intentmotion_core::{ClassifierWeights, Element, FRAMES_IN, Intention, Scratch, Window};
@@ -25,7 +28,7 @@ pub const EARLY_ALARM_FRAMES: usize = 15;
 pub struct TrialTiming {
     /// The trial.
     pub trial: String,
-    /// The labelled release `t*`, if the trial has one after its first window.
+    /// The labelled release `t*`: the first frame labelled non-collaborative, if any.
     pub release: Option<usize>,
     /// The first frame whose verdict is non-collaborative.
     pub first_detection: Option<usize>,
@@ -34,9 +37,15 @@ pub struct TrialTiming {
 }
 
 impl TrialTiming {
-    /// `first_detection − release`, frames (negative: before the release).
+    /// The release, if the stream sees it happen: after the first window's last frame (a trial
+    /// labelled non-collaborative from its start has nothing to detect).
+    pub fn streamed_release(&self) -> Option<usize> {
+        self.release.filter(|&t| t >= FRAMES_IN)
+    }
+
+    /// `first_detection − release`, frames (negative: before the release), for a streamed release.
     pub fn delay(&self) -> Option<i64> {
-        Some(self.first_detection? as i64 - self.release? as i64)
+        Some(self.first_detection? as i64 - self.streamed_release()? as i64)
     }
 
     /// Whether the verdict turned non-collaborative more than [`EARLY_ALARM_FRAMES`] before the
@@ -57,7 +66,7 @@ pub struct TimingReport {
     pub hold: u8,
     /// Trials streamed.
     pub trials: usize,
-    /// Trials with a release after their first window.
+    /// Trials with a streamed release ([`TrialTiming::streamed_release`]).
     pub with_release: usize,
     /// Of those, trials whose verdict never turned non-collaborative.
     pub missed: usize,
@@ -97,7 +106,7 @@ pub fn raw_verdicts<E: Element>(
 /// Scores `trial`'s raw verdicts (see [`raw_verdicts`]) through the filter of `hold`.
 pub fn score(trial: &Trial, raw: &[Intention], hold: u8) -> TrialTiming {
     let mut filter = VerdictFilter::new(hold);
-    let release = trial.intention.iter().position(|&l| l == 1).filter(|&t| t >= FRAMES_IN);
+    let release = trial.intention.iter().position(|&l| l == 1);
     let (mut first_detection, mut flips, mut last) = (None, 0, None);
     for (k, &r) in raw.iter().enumerate() {
         let verdict = filter.update(r);
@@ -125,17 +134,17 @@ pub fn summarise(timings: &[TrialTiming], hold: u8) -> TimingReport {
         let (lo, hi) = (rank.floor() as usize, rank.ceil() as usize);
         Some(delays[lo] as f64 + (delays[hi] - delays[lo]) as f64 * (rank - lo as f64))
     };
-    let with_release = timings.iter().filter(|t| t.release.is_some()).count();
+    let with_release = timings.iter().filter(|t| t.streamed_release().is_some()).count();
     TimingReport {
         hold,
         trials: timings.len(),
         with_release,
-        missed: timings.iter().filter(|t| t.release.is_some() && t.first_detection.is_none()).count(),
+        missed: timings.iter().filter(|t| t.streamed_release().is_some() && t.first_detection.is_none()).count(),
         delay_median: percentile(0.5),
         delay_p90: percentile(0.9),
         flips_mean: timings.iter().map(|t| t.flips as f64).sum::<f64>() / timings.len().max(1) as f64,
         flips_max: timings.iter().map(|t| t.flips).max().unwrap_or(0),
-        flickering: timings.iter().filter(|t| t.flips > usize::from(t.release.is_some())).count(),
+        flickering: timings.iter().filter(|t| t.flips > usize::from(t.streamed_release().is_some())).count(),
         early_alarms: timings.iter().filter(|t| t.early_alarm()).count(),
     }
 }
@@ -199,13 +208,14 @@ mod tests {
             timing(Some(100), None, 0),      // missed
             timing(None, None, 0),           // no release, quiet
             timing(None, Some(70), 2),       // no release, false alarm
+            timing(Some(0), Some(49), 0),    // non-collaborative from the start: nothing to detect
         ];
         let r = summarise(&timings, 2);
-        assert_eq!((r.hold, r.trials, r.with_release, r.missed), (2, 6, 4, 1));
+        assert_eq!((r.hold, r.trials, r.with_release, r.missed), (2, 7, 4, 1));
         assert_eq!(r.delay_median, Some(-5.0)); // of −20, −5, 3
         assert_eq!(r.delay_p90, Some(-5.0 + 8.0 * 0.8));
         assert_eq!((r.flips_max, r.flickering, r.early_alarms), (3, 2, 2));
-        assert!((r.flips_mean - 7.0 / 6.0).abs() < 1e-12);
+        assert!((r.flips_mean - 7.0 / 7.0).abs() < 1e-12);
     }
 
     #[test]

@@ -1,13 +1,13 @@
 //! The [`Session`]: a frame stream, the models and the working memory that answer requests.
 
 use super::{ProtocolError, Query, ReplyTooLong, Request, Response, write_reply};
-use crate::classifier::Classification;
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
 use crate::element::Element;
 use crate::predictor::RolloutScratch;
 use crate::stream::{FrameStream, StreamConfig};
+use crate::verdict::VerdictFilter;
 use crate::weights::{ClassifierWeights, PredictorWeights};
-use crate::window::Window;
+use crate::window::{Intention, Window};
 
 /// A [`FrameStream`] plus the models and working memory to answer requests (about 36 KB, most
 /// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). A command reads the
@@ -23,8 +23,11 @@ pub struct Session<'w, P: Element, C: Element> {
     prediction: [Frame; ROLLOUT_FRAMES],
     /// Pipeline commands run the classifier at most once per this many frames.
     classifier_every: u8,
-    /// The classifier's last verdict for a pipeline command, and the frames accepted since.
-    verdict: Option<(Classification, u8)>,
+    /// The last intention a pipeline command acted on, and the frames accepted since.
+    verdict: Option<(Intention, u8)>,
+    /// The hysteresis between the classifier's verdicts and that intention (`StreamConfig`'s
+    /// intention hold).
+    filter: VerdictFilter,
 }
 
 impl<'w, P: Element, C: Element> Session<'w, P, C> {
@@ -42,6 +45,7 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             prediction: [[0.0; FEATURES]; ROLLOUT_FRAMES],
             classifier_every: 1,
             verdict: None,
+            filter: VerdictFilter::new(config.intention_hold()),
         }
     }
 
@@ -92,19 +96,24 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
                 self.verdict = self
                     .verdict
                     .filter(|_| self.stream.have() >= FRAMES_IN)
-                    .map(|(class, age)| (class, age.saturating_add(1)));
+                    .map(|(intention, age)| (intention, age.saturating_add(1)));
+                if self.stream.have() < FRAMES_IN {
+                    self.filter.reset();
+                }
                 Ok(Response::Frame(pushed))
             }
             Request::Query(query) => {
                 // The stream's own window, borrowed: a copy would put 5.4 KB more on the stack.
-                let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict } = self;
+                let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict, filter } =
+                    self;
                 let window = stream.ready_window()?;
-                let work = Work { scratch, prediction, verdict };
+                let work = Work { scratch, prediction, verdict, filter };
                 Ok(work.answer((*predictor, *classifier, *classifier_every), query, window))
             }
             Request::Reset => {
                 self.stream.reset();
                 self.verdict = None;
+                self.filter.reset();
                 Ok(Response::Reset)
             }
         }
@@ -116,7 +125,8 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
 struct Work<'s> {
     scratch: &'s mut RolloutScratch,
     prediction: &'s mut [Frame; ROLLOUT_FRAMES],
-    verdict: &'s mut Option<(Classification, u8)>,
+    verdict: &'s mut Option<(Intention, u8)>,
+    filter: &'s mut VerdictFilter,
 }
 
 impl<'s> Work<'s> {
@@ -129,7 +139,7 @@ impl<'s> Work<'s> {
         window: &Window,
     ) -> Response<'s> {
         let (predictor, classifier, every) = models;
-        let Self { scratch, prediction, verdict } = self;
+        let Self { scratch, prediction, verdict, filter } = self;
         let (intention, rollout, format) = match query {
             Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
             Query::Predict { intention, rollout, format } => (intention, rollout, format),
@@ -137,13 +147,13 @@ impl<'s> Work<'s> {
         // The pipeline: the classifier labels the observed window (or, with `classifier_every`
         // above 1, its verdict of fewer frames ago is reused), then one prediction with that label. The
         // paper's mode of 3 over the rollout steps (`ClassifierWeights::rollout_with`) scores
-        // lower on dhd-handover.
+        // lower on dhd-handover. The verdict passes the session's hysteresis (`filter`).
         let intention = intention.unwrap_or_else(|| match *verdict {
-            Some((class, age)) if every > 1 && age < every => class.intention,
+            Some((intention, age)) if every > 1 && age < every => intention,
             _ => {
-                let class = classifier.classify(window, &mut scratch.forward);
-                *verdict = Some((class, 0));
-                class.intention
+                let intention = filter.update(classifier.classify(window, &mut scratch.forward).intention);
+                *verdict = Some((intention, 0));
+                intention
             }
         });
         if rollout {
@@ -365,6 +375,80 @@ mod tests {
         }
         reply(&mut every3, r#"{"cmd":"reset"}"#);
         assert_eq!(age(&every3), None, "a reset forgets the verdict");
+    }
+
+    /// A classifier whose verdict is `logit1 > threshold`, with `logit1` linear in the window's
+    /// DCT rows 0..10 of feature 0 (plus 10, so no ReLU clips it).
+    fn threshold_classifier(threshold: f32) -> Box<ClassifierWeights<f32>> {
+        let mut c = Box::new(ClassifierWeights::<f32>::zeroed());
+        c.backbone.depth = 1;
+        for i in 0..FEATURES {
+            c.backbone.fc_in.matrix.weight[i][i] = 1.0;
+            c.backbone.fc_out.matrix.weight[i][i] = 1.0;
+        }
+        c.head.hidden1.matrix.weight[0][0] = 1.0;
+        c.head.hidden1.bias[0] = 10.0;
+        c.head.hidden2.matrix.weight[0][0] = 1.0;
+        c.head.logits.matrix.weight[0][1] = 1.0;
+        c.head.logits.bias = [threshold, 0.0];
+        c
+    }
+
+    /// With an intention hold of 3 in the `StreamConfig`, pipeline commands act on the classifier's
+    /// raw verdicts (the `classify` command's) through a `VerdictFilter` of 3.
+    #[test]
+    fn pipeline_commands_act_on_the_filtered_verdict() {
+        // Frame k + 50 moves feature 0 by ±(k % 3) · 0.3 m: the window's low DCT rows wander.
+        let lines: Vec<String> = (0..FRAMES_IN + 40)
+            .map(|k| {
+                let mut f = frame(k % 5);
+                if k >= FRAMES_IN {
+                    f[0] += if k % 2 == 0 { 0.3 } else { -0.3 } * (k % 3) as f32;
+                }
+                frame_line(33 * k as u64, &f)
+            })
+            .collect();
+        let logit = |text: &str| -> f32 {
+            #[derive(serde::Deserialize)]
+            struct Back {
+                logits: [f32; 2],
+            }
+            serde_json_core::from_str::<Back>(text.trim_end()).unwrap().0.logits[1]
+        };
+        let mut raw_logits = Vec::new();
+        let models = models();
+        let probe = threshold_classifier(0.0);
+        let mut session = Session::new(&*models.predictor, &*probe, StreamConfig::DEFAULT);
+        for (k, line) in lines.iter().enumerate() {
+            reply(&mut session, line);
+            if k >= FRAMES_IN - 1 {
+                raw_logits.push(logit(&reply(&mut session, r#"{"cmd":"classify"}"#)));
+            }
+        }
+        let mut sorted = raw_logits.clone();
+        sorted.sort_by(f32::total_cmp);
+        let classifier = threshold_classifier(sorted[sorted.len() / 2]);
+        let config = StreamConfig::DEFAULT.with_intention_hold(3);
+        let mut session = Session::new(&*models.predictor, &*classifier, config);
+        let (mut raw, mut acted) = (Vec::new(), Vec::new());
+        for (k, line) in lines.iter().enumerate() {
+            reply(&mut session, line);
+            if k >= FRAMES_IN - 1 {
+                raw.push(reply(&mut session, r#"{"cmd":"classify"}"#).contains(r#""intention":1"#));
+                acted.push(prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#)).1 == 1);
+            }
+        }
+        let mut filter = VerdictFilter::new(3);
+        let intention = |one: bool| if one { Intention::NonCollaborative } else { Intention::Collaborative };
+        let expected: Vec<bool> =
+            raw.iter().map(|&r| filter.update(intention(r)) == Intention::NonCollaborative).collect();
+        let changes = |v: &[bool]| v.windows(2).filter(|w| w[0] != w[1]).count();
+        assert!(changes(&raw) >= 4, "the raw verdict must flicker for this test to mean anything: {raw:?}");
+        assert_eq!(acted, expected);
+        assert!(changes(&acted) < changes(&raw), "the hold removed flips: {acted:?} of {raw:?}");
+        // a reset forgets the filter's intention
+        reply(&mut session, r#"{"cmd":"reset"}"#);
+        assert_eq!(session.filter.current(), None);
     }
 
     #[test]
