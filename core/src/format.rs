@@ -26,6 +26,7 @@
 
 use core::fmt;
 
+pub use crate::crc::crc32;
 use crate::dims::{
     BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES,
 };
@@ -440,37 +441,6 @@ impl<E: Element> ClassifierWeights<E> {
         hidden2.visit(v)?;
         logits.visit(v)
     }
-}
-
-/// CRC-32 (IEEE 802.3, reflected, init and final xor `0xFFFF_FFFF`).
-pub fn crc32(bytes: &[u8]) -> u32 {
-    !bytes.iter().fold(!0u32, |crc, &b| {
-        let index = usize::from((crc as u8) ^ b);
-        (crc >> 8) ^ CRC_TABLE.get(index).copied().unwrap_or(0)
-    })
-}
-
-static CRC_TABLE: [u32; 256] = crc_table();
-
-#[allow(
-    clippy::indexing_slicing,
-    clippy::arithmetic_side_effects,
-    reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
-)]
-const fn crc_table() -> [u32; 256] {
-    let mut table = [0u32; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut c = i as u32;
-        let mut bit = 0;
-        while bit < 8 {
-            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-            bit += 1;
-        }
-        table[i] = c;
-        i += 1;
-    }
-    table
 }
 
 /// Writing weight files (host only; the tests use it too).

@@ -68,6 +68,7 @@ pub mod backbone;
 pub mod classifier;
 #[cfg(feature = "codegen")]
 pub mod codegen;
+pub mod crc;
 pub mod dct;
 pub mod dims;
 pub mod element;

@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use intentmotion_core::Element;
-use intentmotion_core::protocol::{LINE_CAPACITY, LineBuffer, REPLY_CAPACITY, Session, write_reply};
+use intentmotion_core::protocol::{LINE_CAPACITY, LineBuffer, REPLY_CAPACITY, Session, checksum, write_reply};
 use intentmotion_core::stream::StreamConfig;
 use intentmotion_trainer::model_file::{load_classifier, load_classifier_int8, load_predictor, load_predictor_int8};
 use rand::{Rng, SeedableRng};
@@ -94,9 +94,11 @@ impl<P: Element, C: Element> Judge<'_, P, C> {
     fn receive(&mut self, bytes: &[u8]) {
         for &byte in bytes {
             let Some(line) = self.lines.push(byte) else { continue };
+            let sealed = line.as_ref().is_ok_and(|line| checksum::present(line));
             let result = line.and_then(|line| self.session.handle(line));
             // REPLY_CAPACITY always suffices; were it short, the firmware sends no reply either.
             let Ok(n) = write_reply(&result, &mut self.reply) else { continue };
+            let Ok(n) = (if sealed { checksum::seal(&mut self.reply, n) } else { Ok(n) }) else { continue };
             self.replies += 1;
             self.errors += u64::from(result.is_err());
             self.expected.extend_from_slice(&self.reply[..n]);

@@ -49,6 +49,13 @@ pub enum ProtocolError {
         /// The values allowed.
         expected: &'static str,
     },
+    /// The line's checksum is not the CRC-32 of the bytes before it (see [`super::checksum`]).
+    BadChecksum {
+        /// The checksum the line carries.
+        sent: u32,
+        /// The CRC-32 of the line.
+        computed: u32,
+    },
     /// The stream rejected the frame, or has no window yet.
     Stream(StreamError),
 }
@@ -66,6 +73,7 @@ impl ProtocolError {
             Self::WrongLength { .. } => "wrong_length",
             Self::BadNumber { .. } => "bad_number",
             Self::BadValue { .. } => "bad_value",
+            Self::BadChecksum { .. } => "bad_checksum",
             Self::Stream(StreamError::NotReady { .. }) => "not_ready",
             Self::Stream(StreamError::OutOfOrder { .. }) => "out_of_order",
             Self::Stream(StreamError::InvalidMask { .. }) => "bad_mask",
@@ -96,6 +104,9 @@ impl fmt::Display for ProtocolError {
             }
             Self::BadNumber { index } => write!(f, "joints[{index}] is not a finite f32"),
             Self::BadValue { field, expected } => write!(f, "{field} must be {expected}"),
+            Self::BadChecksum { sent, computed } => {
+                write!(f, "checksum {sent:08x} is not the line's CRC-32, {computed:08x}")
+            }
             Self::Stream(error) => fmt::Display::fmt(error, f),
         }
     }

@@ -18,6 +18,7 @@
 //! | `{"cmd":"classify"}` | intention of the current window | `{"intention":1,"logits":[-0.3,1.2]}` |
 //! | `{"cmd":"reset"}` | forget all frames | `{"ok":"reset"}` |
 //! | anything rejected | | `{"error":"out_of_order","detail":"timestamp 1200 ms is not after the last one, 1234 ms"}` |
+//! | any line followed by `*` and 8 hex digits, e.g. `{"cmd":"reset"}*c6e6486e` | the same line, with its CRC-32 checked ([`checksum`]): a damaged line is refused instead of answered | the reply, followed by its own checksum: `{"ok":"reset"}*8ea358b6` |
 //!
 //! Reply numbers are the shortest decimal that reads back as the same `f32` bits, or with
 //! `decimals` (or `"unit":"mm"`, whose `f32` product `value * 1000.0` is written) the value
@@ -47,6 +48,7 @@
 //! | `bad_mask` | `valid` ≥ 512 |
 //! | `out_of_order` | `t` not after the last accepted frame |
 //! | `not_ready` | a command before 50 usable frames |
+//! | `bad_checksum` | a line's `*hhhhhhhh` is not the CRC-32 of the bytes before it |
 //!
 //! Blank lines are skipped without a reply (keep-alives).
 //!
@@ -70,6 +72,7 @@
 //! # Ok::<(), intentmotion_core::protocol::ReplyTooLong>(())
 //! ```
 
+pub mod checksum;
 mod error;
 mod line_buffer;
 mod reply;

@@ -16,10 +16,11 @@ use crate::window::Intention;
 pub const F32_TEXT_MAX: usize = 16;
 
 /// Longest reply line, bytes: a 25-frame prediction of the longest numbers, each followed by a
-/// comma but the last, which is followed by the newline.
+/// comma but the last, which is followed by the newline; and a [checksum](super::checksum).
 pub const REPLY_CAPACITY: usize = r#"{"prediction":[],"intention":1}"#.len()
     + ROLLOUT_FRAMES * "[]".len()
-    + ROLLOUT_FRAMES * FEATURES * (F32_TEXT_MAX + 1);
+    + ROLLOUT_FRAMES * FEATURES * (F32_TEXT_MAX + 1)
+    + super::checksum::CHECKSUM_LEN;
 
 /// What a prediction reply holds and how its numbers are written: the predict command's
 /// `select`, `horizons` and `decimals` (see the [module docs](super)).
@@ -256,7 +257,9 @@ mod tests {
             intention: Intention::NonCollaborative,
             format: ReplyFormat::FULL,
         });
-        assert_eq!(write_reply(&result, &mut buf), Ok(REPLY_CAPACITY));
+        let len = write_reply(&result, &mut buf).unwrap();
+        assert_eq!(len, REPLY_CAPACITY - super::super::checksum::CHECKSUM_LEN);
+        assert_eq!(super::super::checksum::seal(&mut buf, len), Ok(REPLY_CAPACITY), "sealed, it fills the buffer");
         assert_eq!(write_reply(&result, &mut buf[..100]), Err(ReplyTooLong { capacity: 100 }));
         assert!(ReplyTooLong { capacity: 5 }.to_string().contains(&REPLY_CAPACITY.to_string()));
         // With decimals, no number is longer either.

@@ -1,6 +1,6 @@
 //! The [`Session`]: a frame stream, the models and the working memory that answer requests.
 
-use super::{ProtocolError, Query, ReplyTooLong, Request, Response, write_reply};
+use super::{ProtocolError, Query, ReplyTooLong, Request, Response, checksum, write_reply};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ROLLOUT_FRAMES};
 use crate::element::Element;
 use crate::predictor::RolloutScratch;
@@ -69,7 +69,7 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     /// # Errors
     /// The line's [`ProtocolError`]; the session is then unchanged.
     pub fn handle(&mut self, line: &[u8]) -> Result<Response<'_>, ProtocolError> {
-        let request = Request::parse(line)?;
+        let request = Request::parse(checksum::verified(line)?)?;
         self.execute(request)
     }
 
@@ -81,7 +81,8 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     /// The line has been executed all the same (an accepted frame is in the stream): only its
     /// reply is lost.
     pub fn handle_line(&mut self, line: &[u8], reply: &mut [u8]) -> Result<usize, ReplyTooLong> {
-        write_reply(&self.handle(line), reply)
+        let len = write_reply(&self.handle(line), reply)?;
+        if checksum::present(line) { checksum::seal(reply, len) } else { Ok(len) }
     }
 
     /// Executes a parsed request.

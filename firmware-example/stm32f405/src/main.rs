@@ -28,7 +28,7 @@ mod usart;
 use core::mem::MaybeUninit;
 
 use cortex_m_rt::entry;
-use intentmotion::protocol::{LINE_CAPACITY, LineBuffer, SHORT_REPLY_CAPACITY, Session, write_reply_to};
+use intentmotion::protocol::{LINE_CAPACITY, LineBuffer, SHORT_REPLY_CAPACITY, Session, checksum, write_reply_to};
 use intentmotion::stream::StreamConfig;
 use intentmotion::{CLASSIFIER, PREDICTOR, Storage};
 
@@ -57,10 +57,16 @@ fn main() -> ! {
     loop {
         let byte = serial.read_byte();
         let Some(line) = LINES.push(byte) else { continue };
+        // A checksummed line gets a checksummed reply (`protocol::checksum`).
+        let sealed = line.as_ref().is_ok_and(|line| checksum::present(line));
         let result = line.and_then(|line| session.handle(line));
         // Writing to USART1 cannot fail, and every reply but a prediction fits SHORT_REPLY_CAPACITY
         // bytes; were one too long, the line would get no reply.
-        let _ = write_reply_to(&result, SHORT_REPLY, &mut serial);
+        let _ = if sealed {
+            write_reply_to(&result, SHORT_REPLY, &mut checksum::Sealed::new(&mut serial))
+        } else {
+            write_reply_to(&result, SHORT_REPLY, &mut serial)
+        };
     }
 }
 

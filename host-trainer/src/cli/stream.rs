@@ -30,6 +30,8 @@ use std::io::{self, Write as _};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use intentmotion_core::format::crc32;
+use intentmotion_core::protocol::checksum;
 use intentmotion_core::stream::ALL_JOINTS;
 use intentmotion_core::{FRAMES_IN, Frame, RIGHT_WRIST};
 use intentmotion_trainer::data::{SyntheticConfig, csv::read_trial_csv, generate};
@@ -116,6 +118,11 @@ pub struct Args {
     /// Send a prediction command after every K-th frame (from the 50th on).
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     every: u32,
+    /// End every line with its CRC-32 (`*hhhhhhhh`, the protocol's checksum) and require one on
+    /// every reply: a line damaged on the way is refused (`bad_checksum`) instead of answered as
+    /// the other valid line it may have become, and a damaged reply counts as an error.
+    #[arg(long)]
+    checksum: bool,
     /// Milliseconds to wait for a reply before it counts as lost.
     #[arg(long, default_value_t = 10_000)]
     timeout_ms: u64,
@@ -216,10 +223,19 @@ impl Streamer<'_> {
         }
         let latency = start.elapsed();
         self.tally.replies += 1;
-        let error = reply.starts_with(ERROR);
+        let mut error = reply.starts_with(ERROR);
+        // With --checksum a reply must carry a right checksum; only an error reply to a line whose
+        // own checksum was damaged away has none.
+        let damaged_reply = self.args.checksum
+            && if checksum::present(&reply) { checksum::verified(&reply).is_err() } else { !error };
+        if damaged_reply {
+            eprintln!("damaged reply to {}: {}", String::from_utf8_lossy(line), String::from_utf8_lossy(&reply));
+            error = true;
+        } else if error {
+            eprintln!("error reply to {}: {}", String::from_utf8_lossy(line), String::from_utf8_lossy(&reply));
+        }
         if error {
             self.tally.errors += 1;
-            eprintln!("error reply to {}: {}", String::from_utf8_lossy(line), String::from_utf8_lossy(&reply));
         }
         // An error where the reference accepted the line: the line was damaged on the way (a
         // corrupted byte), an error already; a rejected line changes nothing on the device, so
@@ -290,6 +306,11 @@ fn frame_line(k: usize, frame: &Frame, decimals: Option<u8>) -> String {
     format!("{{\"t\":{t},\"joints\":[{values}]}}")
 }
 
+/// `line`, with its checksum if `--checksum`.
+fn sealed(args: &Args, line: String) -> String {
+    if args.checksum { format!("{line}*{:08x}", crc32(line.as_bytes())) } else { line }
+}
+
 /// The pipeline command with the reply options of `args`.
 fn predict_line(args: &Args) -> String {
     let mut line = format!("{{\"cmd\":\"predict\",\"frames\":{}", args.frames);
@@ -338,7 +359,7 @@ pub fn run(args: &Args) -> CliResult {
     let link = Link::open(&args.port, args.baud, args.retries)?;
     let mut s = Streamer { args, link, reference, tally: Tally::default() };
     s.handshake()?;
-    let predict = predict_line(args);
+    let predict = sealed(args, predict_line(args));
     let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / args.rate));
     let mut out = io::stdout().lock();
     let start = Instant::now();
@@ -347,7 +368,7 @@ pub fn run(args: &Args) -> CliResult {
         if let Some(period) = period {
             std::thread::sleep((start + period * k as u32).saturating_duration_since(Instant::now()));
         }
-        let line = frame_line(k, frame, args.decimals);
+        let line = sealed(args, frame_line(k, frame, args.decimals));
         match s.exchange(line.as_bytes())? {
             Exchange::Lost => {
                 since_reset = 0;
@@ -365,7 +386,8 @@ pub fn run(args: &Args) -> CliResult {
                 s.tally.predictions += 1;
                 s.tally.predict_bytes.add(predict.as_bytes(), &reply);
                 let matched = matched.map_or_else(String::new, |m| format!(",\"match\":{m}"));
-                let reply = String::from_utf8_lossy(&reply);
+                // the JSON of the reply, without its checksum
+                let reply = String::from_utf8_lossy(checksum::verified(&reply).unwrap_or(&reply));
                 writeln!(out, "{{\"frame\":{k},\"latency_us\":{}{matched},\"reply\":{reply}}}", latency.as_micros())?;
             }
         }
