@@ -8,7 +8,8 @@
 #
 # Usage: firmware-example/stm32f405/e2e.sh [TRIAL.csv]   (default: a dhd-handover receiver trial)
 # Honours INTENTMOTION_SHARED, INTENTMOTION_{PREDICTOR,CLASSIFIER}_WEIGHTS, INTENTMOTION_WEIGHT_STORAGE
-# (default int8), CARGO_BUILD_JOBS, E2E_PORT. Exits non-zero on any mismatch, error reply, lost
+# (default int8), CARGO_BUILD_JOBS, E2E_PORT, E2E_FEATURES (the firmware's cargo features, e.g.
+# `defmt,pll`: the USART bytes must be the same). Exits non-zero on any mismatch, error reply, lost
 # reply or timeout.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -27,8 +28,9 @@ case $INTENTMOTION_WEIGHT_STORAGE in
   *) echo "e2e: INTENTMOTION_WEIGHT_STORAGE must be f32 or int8"; exit 1 ;;
 esac
 
-echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables) and the intentmotion CLI"
-(cd "$here" && CARGO_TARGET_DIR="$here/target" cargo build --release -q)
+features=${E2E_FEATURES:-}
+echo "--- build: board firmware ($INTENTMOTION_WEIGHT_STORAGE tables${features:+, features $features}) and the intentmotion CLI"
+(cd "$here" && CARGO_TARGET_DIR="$here/target" cargo build --release -q ${features:+--features "$features"})
 (cd "$root" && cargo build --release -q -p intentmotion-trainer --bin intentmotion --example fault_proxy)
 elf=$here/target/thumbv7em-none-eabihf/release/intentmotion-stm32f405
 cli=$root/target/release/intentmotion
