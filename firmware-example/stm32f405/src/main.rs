@@ -20,9 +20,10 @@
 //! 13.1 M / 168 MHz = 78 ms: the flash has 5 wait states there, behind its prefetch and
 //! caches). Bytes that arrive while it runs overrun the one-byte receive register: a robot
 //! computer waits for each reply before it sends the next line (as `intentmotion stream` does).
-//! QEMU's USART applies flow control instead and has no baud rate. With the `defmt` feature the firmware logs its boot (clocks,
-//! baud, tables), every rejected line and every verdict through defmt over RTT, for a debug
-//! probe (`probe-rs run`) to read; USART1 carries the same bytes as without it.
+//! QEMU's USART applies flow control instead and has no baud rate. With the `defmt` feature the
+//! firmware logs its boot (clocks, baud, tables), every rejected line and every verdict through
+//! defmt over RTT, for a debug probe (`probe-rs run`) to read; USART1 carries the same bytes as
+//! without it.
 #![no_std]
 #![no_main]
 
