@@ -4,9 +4,10 @@
 //!
 //! [`init`] never hangs: every wait for a ready flag is bounded, and if the crystal, the PLL, the
 //! flash wait states or the clock switch do not come up it puts the chip back on the HSI and says
-//! so. QEMU's `netduinoplus2` does not model the RCC (an unimplemented device: its registers read
-//! 0 and ignore writes), so there `init` waits out [`HSE_TIMEOUT`] and runs on the HSI, as the
-//! firmware does without the feature. USART1's baud rate divider is computed from the
+//! so. QEMU 10.0's `netduinoplus2` models only the RCC's peripheral clock-enable and reset
+//! registers (writes to the others are logged as "The RCC peripheral only supports enable and
+//! reset in QEMU"; HSERDY never sets) and the flash interface not at all, so there `init` waits
+//! out [`HSE_TIMEOUT`] and runs on the HSI, as the firmware does without the feature. USART1's baud rate divider is computed from the
 //! [`Clocks`] `init` returns, the clock actually running.
 
 use core::ptr;
@@ -42,7 +43,7 @@ const CR_PLLRDY: u32 = 1 << 25;
 /// - PLLQ [27:24] = 7: 336 / 7 = 48 MHz for USB OTG FS and SDIO (unused here).
 /// - bit 29 kept at its reset value 1 (reserved; the register resets to 0x2400_3010).
 ///
-/// With the 8 MHz default: 0x2740_2A04.
+/// With the 8 MHz default: 0x2740_2A04 (checked below).
 pub const PLLCFGR: u32 = {
     let vco_in = if HSE_HZ.is_multiple_of(2_000_000) { 2_000_000 } else { 1_000_000 };
     assert!(
@@ -54,6 +55,7 @@ pub const PLLCFGR: u32 = {
     assert!(m >= 2 && m <= 63 && n >= 50 && n <= 432);
     (1 << 29) | (7 << 24) | (1 << 22) | (n << 6) | m
 };
+const _: () = assert!(HSE_HZ != 8_000_000 || PLLCFGR == 0x2740_2a04);
 
 // RCC_CFGR (RM0090 §7.3.3).
 const CFGR_SW_MASK: u32 = 0b11;
