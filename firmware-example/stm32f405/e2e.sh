@@ -116,30 +116,42 @@ budget "right hand, whole millimetres, frames 5,10,15,20,25, 115200 Bd" 100 --un
 # positions and bytes). It passes only if the firmware's output equals, byte for byte, that of a
 # host Session fed the bytes the firmware received (each damaged line answered with an error reply
 # or the right answer to what arrived; nothing missing). The client must end on its own (no hang)
-# and, the faults being errors, with exit status 1 and errors in its summary.
-proxy_port=$(free_port)
-echo "--- faults on the wire: fault_proxy on tcp:127.0.0.1:$proxy_port, seed 14"
-"$proxy" --listen "127.0.0.1:$proxy_port" --device "127.0.0.1:$port" --predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
-  --classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" --seed 14 --corrupt-every 7 --drop-every 11 \
-  --linger-ms 3000 >"$log/proxy.out" 2>"$log/proxy.err" &
-proxy_pid=$!
-start=$SECONDS
-status=0
-timeout 300 "$cli" stream --port "tcp:127.0.0.1:$proxy_port" --rate 0 --frames 25 --every 3 --synthetic 0 \
-  --timeout-ms 3000 --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
-  --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" >"$log/out" 2>"$log/err" || status=$?
-echo "client (exit $status): $(tail -1 "$log/out" | sed 's/; wire budget.*//') ($((SECONDS - start)) s)"
-proxy_status=0
-wait "$proxy_pid" || proxy_status=$?
-proxy_pid=
-echo "$(grep -c '^fault proxy: line' "$log/proxy.err" || true) faults injected; $(cat "$log/proxy.out")"
-if [ "$status" -ne 1 ] || ! tail -1 "$log/out" | grep -q ' replies, [1-9][0-9]* errors, ' || [ "$proxy_status" -ne 0 ]; then
-  [ "$status" -eq 124 ] && echo "e2e: the client hung behind the fault proxy"
-  head -20 "$log/err"
-  tail -20 "$log/proxy.err"
-  echo "e2e: faults on the wire FAILED (client exit $status, proxy exit $proxy_status)"
-  exit 1
-fi
+# and, the faults being errors, with exit status 1 and errors in its summary. Twice: plain lines
+# (a digit changed into another digit is a valid frame: the client sees mismatches), then
+# checksummed lines (`--checksum`), where every damaged line must be refused: 0 mismatches.
+faults() { # LABEL MISMATCHES(any|none) [client options]
+  local label=$1 mismatches=$2
+  shift 2
+  proxy_port=$(free_port)
+  echo "--- faults on the wire, $label: fault_proxy on tcp:127.0.0.1:$proxy_port, seed 14"
+  "$proxy" --listen "127.0.0.1:$proxy_port" --device "127.0.0.1:$port" --predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
+    --classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" --seed 14 --corrupt-every 7 --drop-every 11 \
+    --linger-ms 3000 >"$log/proxy.out" 2>"$log/proxy.err" &
+  proxy_pid=$!
+  start=$SECONDS
+  status=0
+  timeout 300 "$cli" stream --port "tcp:127.0.0.1:$proxy_port" --rate 0 --frames 25 --every 3 --synthetic 0 \
+    --timeout-ms 3000 --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
+    --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" "$@" >"$log/out" 2>"$log/err" || status=$?
+  echo "client (exit $status): $(tail -1 "$log/out" | sed 's/; wire budget.*//') ($((SECONDS - start)) s)"
+  proxy_status=0
+  wait "$proxy_pid" || proxy_status=$?
+  proxy_pid=
+  echo "$(grep -c '^fault proxy: line' "$log/proxy.err" || true) faults injected; $(cat "$log/proxy.out")"
+  local clean=yes
+  if [ "$mismatches" = none ] && ! tail -1 "$log/out" | grep -q ', 0 mismatches;'; then clean=no; fi
+  if [ "$status" -ne 1 ] || ! tail -1 "$log/out" | grep -q ' replies, [1-9][0-9]* errors, ' || [ "$proxy_status" -ne 0 ] ||
+    [ "$clean" = no ]; then
+    [ "$status" -eq 124 ] && echo "e2e: the client hung behind the fault proxy"
+    [ "$clean" = no ] && echo "e2e: a damaged checksummed line was answered as if it were right"
+    head -20 "$log/err"
+    tail -20 "$log/proxy.err"
+    echo "e2e: faults on the wire, $label, FAILED (client exit $status, proxy exit $proxy_status)"
+    exit 1
+  fi
+}
+faults "plain lines" any
+faults "checksummed lines" none --checksum
 kill -0 "$qemu_pid" 2>/dev/null || { echo "e2e: QEMU died"; cat "$log/qemu.log"; exit 1; }
 
 # RAM: the firmware painted its free RAM at reset (src/stack.rs); after every stream above (25-frame
