@@ -90,6 +90,18 @@ fn seeds() -> Seeds {
         "{\"cmd\":\"predict\",\"unit\":\"km\"}",
     ];
     seeds.push(("bad-lines".into(), format!("\x01{}\n", bad.join("\r\n")).into_bytes()));
+    // Checksummed lines (`*hhhhhhhh`): right, wrong, upper-case, and a checksum on a bad line.
+    let sealed = |line: &str| format!("{line}*{:08x}", crc32_bitwise(line.as_bytes()));
+    let next = frame_line(33 * 50, &skeleton(50), None);
+    let checked = [
+        sealed(&next),
+        sealed(r#"{"cmd":"predict","frames":25,"unit":"mm"}"#),
+        format!("{}*00000000", r#"{"cmd":"classify"}"#),
+        sealed(r#"{"cmd":"reset"}"#).to_uppercase(),
+        sealed(r#"{"cmd":"predict","decimals":9}"#),
+        r#"{"cmd":"reset"}*c6e6486"#.to_string(),
+    ];
+    seeds.push(("checksummed".into(), format!("\x01{}\n", checked.join("\n")).into_bytes()));
     seeds.push(("gap-and-long-line".into(), {
         let mut s = format!("\x05{}\n", frame_line(10_000, &skeleton(60), Some(3)));
         s.push_str(&"7".repeat(LINE_CAPACITY + 10));
@@ -115,9 +127,51 @@ fn reply_of(result: &Result<Response<'_>, ProtocolError>) -> Vec<u8> {
     buf[..n].to_vec()
 }
 
+/// CRC-32 (IEEE, reflected), bit by bit: the protocol's checksum written again.
+fn crc32_bitwise(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+        }
+    }
+    !crc
+}
+
+/// `line` split at a trailing `*` + 8 hex digits: the bytes before it and the checksum.
+fn split_checksum(line: &[u8]) -> (&[u8], Option<u32>) {
+    if line.len() >= 9 {
+        let (body, tail) = line.split_at(line.len() - 9);
+        if tail[0] == b'*' && tail[1..].iter().all(u8::is_ascii_hexdigit) {
+            let hex = std::str::from_utf8(&tail[1..]).expect("hex digits");
+            return (body, Some(u32::from_str_radix(hex, 16).expect("8 hex digits")));
+        }
+    }
+    (line, None)
+}
+
 /// What the session must answer, computed from `shadow` (the independent stream) alone;
-/// updates `shadow` as the session must have updated its stream.
+/// updates `shadow` as the session must have updated its stream. A checksummed line's reply
+/// carries the CRC-32 of its text.
 fn expected_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
+    let (body, sent) = split_checksum(line);
+    let mut reply = match sent {
+        Some(sent) if sent != crc32_bitwise(body) => {
+            reply_of(&Err(ProtocolError::BadChecksum { sent, computed: crc32_bitwise(body) }))
+        }
+        _ => expected_plain_reply(body, shadow),
+    };
+    if sent.is_some() {
+        let text = reply.len() - 1;
+        let suffix = format!("*{:08x}", crc32_bitwise(&reply[..text]));
+        reply.splice(text..text, suffix.bytes());
+    }
+    reply
+}
+
+/// [`expected_reply`] of a line without checksum.
+fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
     let classifier_logits = models().classifier.head.logits.bias;
     let request = match Request::parse(line) {
         Ok(request) => request,
@@ -228,6 +282,7 @@ fuzz_target!(init: install_seeds(seeds), |data: &[u8]| {
         );
         let (body, newline) = got.split_at(got.len() - 1);
         assert!(newline == b"\n" && !body.contains(&b'\n'), "one reply line");
+        let (body, _) = split_checksum(body);
         let json: serde_json::Value = serde_json::from_slice(body).expect("the reply is valid JSON");
         if json.get("error").is_some() {
             assert_eq!(session.stream(), &before, "a rejected line changed the stream");

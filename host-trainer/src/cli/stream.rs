@@ -226,8 +226,8 @@ impl Streamer<'_> {
         let mut error = reply.starts_with(ERROR);
         // With --checksum a reply must carry a right checksum; only an error reply to a line whose
         // own checksum was damaged away has none.
-        let damaged_reply = self.args.checksum
-            && if checksum::present(&reply) { checksum::verified(&reply).is_err() } else { !error };
+        let damaged_reply =
+            self.args.checksum && if checksum::present(&reply) { checksum::verified(&reply).is_err() } else { !error };
         if damaged_reply {
             eprintln!("damaged reply to {}: {}", String::from_utf8_lossy(line), String::from_utf8_lossy(&reply));
             error = true;
