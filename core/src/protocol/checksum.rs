@@ -16,11 +16,30 @@
 
 use core::fmt::{self, Write as _};
 
+use super::reply::SliceWriter;
 use super::{ProtocolError, ReplyTooLong};
 use crate::crc::Crc32;
 
 /// Bytes of a checksum: `*` and 8 hex digits.
 pub const CHECKSUM_LEN: usize = 9;
+
+/// A line's checksum as it follows the line: its `Display` is `*` and the CRC-32 in 8
+/// lower-case hex digits (the one place that text is written).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Checksum(pub u32);
+
+impl Checksum {
+    /// The checksum of the line `bytes` (without its newline).
+    pub fn of(bytes: &[u8]) -> Self {
+        Self(crate::crc::crc32(bytes))
+    }
+}
+
+impl fmt::Display for Checksum {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "*{:08x}", self.0)
+    }
+}
 
 /// The checksum's 8 hex digits of `line`'s end, if it ends in `*` and 8 hex digits.
 fn suffix(line: &[u8]) -> Option<(&[u8], u32)> {
@@ -62,12 +81,12 @@ pub fn seal(reply: &mut [u8], len: usize) -> Result<usize, ReplyTooLong> {
     let too_long = ReplyTooLong { capacity: reply.len() };
     let body = len.checked_sub(1).ok_or(too_long)?;
     let end = len.checked_add(CHECKSUM_LEN).ok_or(too_long)?;
-    if reply.len() < end || reply.get(body) != Some(&b'\n') {
+    if reply.get(body) != Some(&b'\n') {
         return Err(too_long);
     }
-    let crc = crate::crc::crc32(reply.get(..body).ok_or(too_long)?);
-    let mut tail = Tail { buf: reply.get_mut(body..end).ok_or(too_long)?, len: 0 };
-    writeln!(tail, "*{crc:08x}").map_err(|_| too_long)?;
+    let checksum = Checksum::of(reply.get(..body).ok_or(too_long)?);
+    let mut tail = SliceWriter { buf: reply.get_mut(body..end).ok_or(too_long)?, len: 0 };
+    writeln!(tail, "{checksum}").map_err(|_| too_long)?;
     Ok(end)
 }
 
@@ -90,7 +109,7 @@ impl<W: fmt::Write> Sealed<W> {
     /// Writes `*hhhhhhhh\n` for a line whose CRC is `crc`, and starts the next line.
     fn close(&mut self, crc: u32) -> fmt::Result {
         self.crc = Crc32::new();
-        writeln!(self.out, "*{crc:08x}")
+        writeln!(self.out, "{}", Checksum(crc))
     }
 }
 
@@ -108,21 +127,6 @@ impl<W: fmt::Write> fmt::Write for Sealed<W> {
     }
 }
 
-/// A [`fmt::Write`] into the 9 + 1 bytes [`seal`] writes.
-struct Tail<'b> {
-    buf: &'b mut [u8],
-    len: usize,
-}
-
-impl fmt::Write for Tail<'_> {
-    fn write_str(&mut self, s: &str) -> fmt::Result {
-        let end = self.len.checked_add(s.len()).ok_or(fmt::Error)?;
-        self.buf.get_mut(self.len..end).ok_or(fmt::Error)?.copy_from_slice(s.as_bytes());
-        self.len = end;
-        Ok(())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::super::{REPLY_CAPACITY, SHORT_REPLY_CAPACITY, write_reply, write_reply_to};
@@ -131,7 +135,7 @@ mod tests {
 
     fn sealed_line(body: &[u8]) -> Vec<u8> {
         let mut line = body.to_vec();
-        line.extend(format!("*{:08x}", crate::crc::crc32(body)).bytes());
+        line.extend(Checksum::of(body).to_string().bytes());
         line
     }
 

@@ -184,10 +184,11 @@ fn write_number<W: fmt::Write>(w: &mut W, value: f32, decimals: Option<u8>) -> f
 }
 
 /// A [`fmt::Write`] into a byte slice; fails when the slice is full.
-struct SliceWriter<'b> {
-    buf: &'b mut [u8],
+pub(super) struct SliceWriter<'b> {
+    /// Where the bytes go.
+    pub(super) buf: &'b mut [u8],
     /// Bytes written.
-    len: usize,
+    pub(super) len: usize,
 }
 
 impl fmt::Write for SliceWriter<'_> {

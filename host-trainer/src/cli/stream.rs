@@ -30,7 +30,6 @@ use std::io::{self, Write as _};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use intentmotion_core::format::crc32;
 use intentmotion_core::protocol::checksum;
 use intentmotion_core::stream::ALL_JOINTS;
 use intentmotion_core::{FRAMES_IN, Frame, RIGHT_WRIST};
@@ -308,7 +307,7 @@ fn frame_line(k: usize, frame: &Frame, decimals: Option<u8>) -> String {
 
 /// `line`, with its checksum if `--checksum`.
 fn sealed(args: &Args, line: String) -> String {
-    if args.checksum { format!("{line}*{:08x}", crc32(line.as_bytes())) } else { line }
+    if args.checksum { format!("{line}{}", checksum::Checksum::of(line.as_bytes())) } else { line }
 }
 
 /// The pipeline command with the reply options of `args`.
