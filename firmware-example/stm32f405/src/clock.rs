@@ -1,6 +1,6 @@
 //! The system clock of the STM32F405 (RM0090 §7, RCC; §3.5, flash wait states): the 16 MHz
-//! reset clock (HSI), or with the `pll` feature 168 MHz from a PLL on the HSE crystal. With
-//! `usart.rs` and `stack.rs`, the firmware's only `unsafe` code.
+//! reset clock (HSI), or with the `pll` feature 168 MHz from a PLL on the HSE crystal. Registers
+//! through `register.rs`.
 //!
 //! [`init`] never hangs: every wait for a ready flag is bounded, and if the crystal, the PLL, the
 //! flash wait states or the clock switch do not come up it puts the chip back on the HSI and says
@@ -10,7 +10,7 @@
 //! out [`HSE_TIMEOUT`] and runs on the HSI, as the firmware does without the feature. USART1's baud rate divider is computed from the
 //! [`Clocks`] `init` returns, the clock actually running.
 
-use core::ptr;
+use crate::register::Register;
 
 /// The crystal on the board's OSC_IN/OSC_OUT pins: 8 MHz on most STM32F405 boards (set it to
 /// 25 MHz, 12 MHz, … for others; the PLL divider follows, see [`PLLCFGR`]).
@@ -110,40 +110,17 @@ pub struct Clocks {
     pub source: Source,
 }
 
-/// One 32-bit register of the RCC or the flash interface. Only the constants below exist, so
-/// every value is a valid, aligned register address.
-#[derive(Clone, Copy)]
-struct Register(usize);
+/// The registers of the RCC and the flash interface this module sets.
+const RCC_CR: Register = Register::at(0x4002_3800);
+const RCC_PLLCFGR: Register = Register::at(0x4002_3804);
+const RCC_CFGR: Register = Register::at(0x4002_3808);
+const FLASH_ACR: Register = Register::at(0x4002_3c00);
 
-impl Register {
-    const RCC_CR: Self = Self(0x4002_3800);
-    const RCC_PLLCFGR: Self = Self(0x4002_3804);
-    const RCC_CFGR: Self = Self(0x4002_3808);
-    const FLASH_ACR: Self = Self(0x4002_3c00);
-
-    fn read(self) -> u32 {
-        // SAFETY: `self.0` is the address of a word-aligned register of the RCC or the flash
-        // interface (RM0090 §2.3, memory map), readable at any time without side effects.
-        unsafe { ptr::read_volatile(ptr::with_exposed_provenance::<u32>(self.0)) }
-    }
-
-    fn write(self, value: u32) {
-        // SAFETY: as in `read`. Writing these registers changes no memory Rust knows about; what
-        // they change (clock source, prescalers, wait states) is sequenced by `init` as RM0090
-        // §7.2 and §3.5.1 require, before USART1 is set up and with no interrupt enabled.
-        unsafe { ptr::write_volatile(ptr::with_exposed_provenance_mut::<u32>(self.0), value) }
-    }
-
-    fn modify(self, clear: u32, set: u32) {
-        self.write((self.read() & !clear) | set);
-    }
-
-    /// Polls until `self & mask == want`, at most `polls` times. Not inlined: a cold path, which
-    /// LLVM would otherwise unroll at every call.
-    #[inline(never)]
-    fn wait(self, mask: u32, want: u32, polls: u32) -> bool {
-        (0..polls).any(|_| self.read() & mask == want)
-    }
+/// Polls until `register & mask == want`, at most `polls` times. Not inlined: a cold path, which
+/// LLVM would otherwise unroll at every call.
+#[inline(never)]
+fn wait(register: Register, mask: u32, want: u32, polls: u32) -> bool {
+    (0..polls).any(|_| register.read() & mask == want)
 }
 
 /// The clocks for the firmware: with the `pll` feature [`pll`]'s 168 MHz (or its fall-back),
@@ -160,25 +137,25 @@ fn pll() -> Clocks {
         fall_back();
         Clocks { sysclk_hz: HSI_HZ, pclk2_hz: HSI_HZ, source: Source::HsiFallback(step) }
     };
-    Register::RCC_CR.modify(0, CR_HSEON);
-    if !Register::RCC_CR.wait(CR_HSERDY, CR_HSERDY, HSE_TIMEOUT) {
+    RCC_CR.modify(0, CR_HSEON);
+    if !wait(RCC_CR, CR_HSERDY, CR_HSERDY, HSE_TIMEOUT) {
         return hsi(Step::Hse);
     }
     // The PLL must be off while PLLCFGR changes.
-    Register::RCC_CR.modify(CR_PLLON, 0);
-    Register::RCC_PLLCFGR.write(PLLCFGR);
-    Register::RCC_CR.modify(0, CR_PLLON);
-    if !Register::RCC_CR.wait(CR_PLLRDY, CR_PLLRDY, READY_TIMEOUT) {
+    RCC_CR.modify(CR_PLLON, 0);
+    RCC_PLLCFGR.write(PLLCFGR);
+    RCC_CR.modify(0, CR_PLLON);
+    if !wait(RCC_CR, CR_PLLRDY, CR_PLLRDY, READY_TIMEOUT) {
         return hsi(Step::PllLock);
     }
     // Wait states before the faster clock (RM0090 §3.5.1: check that LATENCY took by reading it).
-    Register::FLASH_ACR.write(ACR_168);
-    if !Register::FLASH_ACR.wait(ACR_LATENCY_MASK, ACR_168 & ACR_LATENCY_MASK, READY_TIMEOUT) {
+    FLASH_ACR.write(ACR_168);
+    if !wait(FLASH_ACR, ACR_LATENCY_MASK, ACR_168 & ACR_LATENCY_MASK, READY_TIMEOUT) {
         return hsi(Step::FlashLatency);
     }
-    Register::RCC_CFGR.modify(CFGR_PRESCALERS_MASK, CFGR_PRESCALERS_168);
-    Register::RCC_CFGR.modify(CFGR_SW_MASK, CFGR_SW_PLL);
-    if !Register::RCC_CFGR.wait(CFGR_SWS_MASK, CFGR_SWS_PLL, READY_TIMEOUT) {
+    RCC_CFGR.modify(CFGR_PRESCALERS_MASK, CFGR_PRESCALERS_168);
+    RCC_CFGR.modify(CFGR_SW_MASK, CFGR_SW_PLL);
+    if !wait(RCC_CFGR, CFGR_SWS_MASK, CFGR_SWS_PLL, READY_TIMEOUT) {
         return hsi(Step::Switch);
     }
     Clocks { sysclk_hz: PLL_SYSCLK_HZ, pclk2_hz: PLL_SYSCLK_HZ / 2, source: Source::Pll }
@@ -189,11 +166,11 @@ fn pll() -> Clocks {
 /// (none; 16 MHz needs no wait state). Should SWS never show the HSI, the PLL stays on (the
 /// RCC keeps a PLL that is the system clock running) and the wait states stay.
 fn fall_back() {
-    Register::RCC_CFGR.modify(CFGR_SW_MASK | CFGR_PRESCALERS_MASK, 0);
+    RCC_CFGR.modify(CFGR_SW_MASK | CFGR_PRESCALERS_MASK, 0);
     // Until SWS shows the HSI (0b00) the flash must keep its wait states; bounded like the rest.
-    let on_hsi = Register::RCC_CFGR.wait(CFGR_SWS_MASK, 0, READY_TIMEOUT);
+    let on_hsi = wait(RCC_CFGR, CFGR_SWS_MASK, 0, READY_TIMEOUT);
     if on_hsi {
-        Register::RCC_CR.modify(CR_PLLON | CR_HSEON, 0);
-        Register::FLASH_ACR.write(0);
+        RCC_CR.modify(CR_PLLON | CR_HSEON, 0);
+        FLASH_ACR.write(0);
     }
 }

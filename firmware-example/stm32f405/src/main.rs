@@ -28,6 +28,7 @@
 #![no_main]
 
 mod clock;
+mod register;
 mod stack;
 mod usart;
 

@@ -1,4 +1,4 @@
-//! Stack painting at reset, for the peak stack: with `usart.rs`, the firmware's only `unsafe`
+//! Stack painting at reset, for the peak stack: with `register.rs`, the firmware's only `unsafe`
 //! code.
 //!
 //! [`paint`] fills the free RAM between the statics and the stack pointer with [`PAINT`]; the

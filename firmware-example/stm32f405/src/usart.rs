@@ -1,5 +1,5 @@
-//! A polled driver for USART1 of the STM32F405 (RM0090 §30), by volatile register access: with
-//! `stack.rs`, the firmware's only `unsafe` code.
+//! A polled driver for USART1 of the STM32F405 (RM0090 §30), by volatile register access
+//! (`register.rs`).
 //!
 //! USART1 is what QEMU's netduinoplus2 connects to its first `-serial` (its SoC maps
 //! `serial_hd(0)` to the USART at 0x4001_1000). QEMU's model has no baud rate and applies flow
@@ -7,8 +7,9 @@
 //! polling loop that is busy with a prediction loses nothing there. On a real STM32F405 bytes
 //! arriving during a prediction overrun the one-byte data register (see the crate docs).
 
-use core::ptr;
 use core::sync::atomic::{AtomicBool, Ordering};
+
+use crate::register::Register;
 
 /// `USART_SR.RXNE`: a received byte is waiting in `DR`.
 const SR_RXNE: u32 = 1 << 5;
@@ -25,39 +26,15 @@ const MODER_AF: u32 = 0b1010 << 18;
 const AFRH_MASK: u32 = 0xff << 4;
 const AFRH_AF7: u32 = 0x77 << 4;
 
-/// One 32-bit memory-mapped register of the STM32F405. Only the constants below exist, so
-/// every value is a valid, aligned register address.
-#[derive(Clone, Copy)]
-struct Register(usize);
-
-impl Register {
-    const RCC_AHB1ENR: Self = Self(0x4002_3830);
-    const RCC_APB2ENR: Self = Self(0x4002_3844);
-    const GPIOA_MODER: Self = Self(0x4002_0000);
-    const GPIOA_AFRH: Self = Self(0x4002_0024);
-    const USART1_SR: Self = Self(0x4001_1000);
-    const USART1_DR: Self = Self(0x4001_1004);
-    const USART1_BRR: Self = Self(0x4001_1008);
-    const USART1_CR1: Self = Self(0x4001_100c);
-
-    fn read(self) -> u32 {
-        // SAFETY: `self.0` is the address of a word-aligned register in the STM32F405's
-        // peripheral space (RM0090 §2.3, memory map), readable at any time; reading it has no
-        // effect on memory Rust knows about (reading `USART1_DR` clears `RXNE`, which only the
-        // `Usart1` owning it relies on).
-        unsafe { ptr::read_volatile(ptr::with_exposed_provenance::<u32>(self.0)) }
-    }
-
-    fn write(self, value: u32) {
-        // SAFETY: as in `read`; the registers written are configuration and data registers of
-        // peripherals only `Usart1` uses, and writing them changes no memory Rust knows about.
-        unsafe { ptr::write_volatile(ptr::with_exposed_provenance_mut::<u32>(self.0), value) }
-    }
-
-    fn modify(self, clear: u32, set: u32) {
-        self.write((self.read() & !clear) | set);
-    }
-}
+/// The registers this driver sets.
+const RCC_AHB1ENR: Register = Register::at(0x4002_3830);
+const RCC_APB2ENR: Register = Register::at(0x4002_3844);
+const GPIOA_MODER: Register = Register::at(0x4002_0000);
+const GPIOA_AFRH: Register = Register::at(0x4002_0024);
+const USART1_SR: Register = Register::at(0x4001_1000);
+const USART1_DR: Register = Register::at(0x4001_1004);
+const USART1_BRR: Register = Register::at(0x4001_1008);
+const USART1_CR1: Register = Register::at(0x4001_100c);
 
 /// Whether [`Usart1::take`] has handed out the driver.
 static TAKEN: AtomicBool = AtomicBool::new(false);
@@ -75,28 +52,28 @@ impl Usart1 {
         if TAKEN.swap(true, Ordering::AcqRel) {
             return None;
         }
-        Register::RCC_AHB1ENR.modify(0, GPIOAEN);
-        Register::RCC_APB2ENR.modify(0, USART1EN);
-        Register::GPIOA_MODER.modify(MODER_MASK, MODER_AF);
-        Register::GPIOA_AFRH.modify(AFRH_MASK, AFRH_AF7);
+        RCC_AHB1ENR.modify(0, GPIOAEN);
+        RCC_APB2ENR.modify(0, USART1EN);
+        GPIOA_MODER.modify(MODER_MASK, MODER_AF);
+        GPIOA_AFRH.modify(AFRH_MASK, AFRH_AF7);
         // 16× oversampling: BRR holds pclk / baud in 1/16ths of the divider, i.e. pclk / baud.
-        Register::USART1_BRR.write((pclk2_hz + baud / 2) / baud.max(1));
-        Register::USART1_CR1.write(CR1_UE_TE_RE);
+        USART1_BRR.write((pclk2_hz + baud / 2) / baud.max(1));
+        USART1_CR1.write(CR1_UE_TE_RE);
         Some(Self { _owned: () })
     }
 
     /// Waits for the next received byte.
     pub fn read_byte(&mut self) -> u8 {
-        while Register::USART1_SR.read() & SR_RXNE == 0 {}
+        while USART1_SR.read() & SR_RXNE == 0 {}
         // Reading SR then DR also clears an overrun flag (ORE) on the real chip.
-        (Register::USART1_DR.read() & 0xff) as u8
+        (USART1_DR.read() & 0xff) as u8
     }
 
     /// Sends `bytes`, waiting for the data register to empty before each.
     pub fn write_all(&mut self, bytes: &[u8]) {
         for &byte in bytes {
-            while Register::USART1_SR.read() & SR_TXE == 0 {}
-            Register::USART1_DR.write(u32::from(byte));
+            while USART1_SR.read() & SR_TXE == 0 {}
+            USART1_DR.write(u32::from(byte));
         }
     }
 }
