@@ -43,10 +43,10 @@ fn write_backbone<E: Element>(out: &mut impl Write, krate: &str, backbone: &Back
     write!(out, "{krate}::Backbone {{ fc_in: ")?;
     write_linear(out, krate, fc_in)?;
     out.write_str(", blocks: [")?;
-    for Block { temporal, dc_fine, alpha, beta } in blocks {
+    for Block { temporal, dc_fine, row_shift, alpha, beta } in blocks {
         write!(out, "{krate}::Block {{ temporal: ")?;
         write_matrix(out, krate, temporal)?;
-        writeln!(out, ", dc_fine: {dc_fine:?}, alpha: {alpha:?}, beta: {beta:?} }},")?;
+        writeln!(out, ", dc_fine: {dc_fine:?}, row_shift: {row_shift:?}, alpha: {alpha:?}, beta: {beta:?} }},")?;
     }
     write!(out, "], depth: {depth}, fc_out: ")?;
     write_linear(out, krate, fc_out)?;

@@ -10,9 +10,14 @@
 //! - how their tensors are visited by a reader or writer ([`Element::visit`]).
 //!
 //! **int8 scheme.** `W[i][o] ≈ q[i][o] · scale[o]` with `|q| ≤ 127`, the scale following each
-//! output channel's largest weight (see [`crate::quantize`]). A temporal layer's row 0, which
-//! multiplies the DC coefficient of absolute positions (the largest activation by far), keeps
-//! 8 more bits: `W[0][o] ≈ (q[0][o] + fine[o] / 256) · scale[o]`, one more `i8` per output.
+//! output channel's largest weight (see [`crate::quantize`]). A temporal layer carries two more
+//! `i8` per DCT row (its "row codes", 100 B per layer):
+//! - its row 0, which multiplies the DC coefficient of absolute positions (the largest activation
+//!   by far), keeps 8 more bits: `W[0][o] ≈ (q[0][o] + fine[o] / 256) · scale[o]`;
+//! - each motion row `i ≥ 1` has a power-of-two gain `2^shift[i]` (0 ≤ shift ≤ [`MAX_ROW_SHIFT`])
+//!   applied before the per-channel quantization, so rows of small weights get finer steps:
+//!   `W[i][o] ≈ q[i][o] · scale[o] · 2^-shift[i]`. The integer kernel folds `2^-shift[i]` into
+//!   the activations exactly (see [`crate::qmatmul`]).
 //!
 //! Scales are stored as bf16 (the upper 16 bits of an f32): the quantizer picks a scale that is
 //! exactly representable, so nothing is lost, and the 2-byte scales keep the int8 predictor's
@@ -46,6 +51,11 @@ pub trait TensorVisitor {
     /// # Errors
     /// The visitor's own (truncated input).
     fn i8s(&mut self, values: &mut [i8]) -> Result<(), Self::Error>;
+    /// One temporal layer's row shifts (see [`Int8Temporal::row_shift`]).
+    ///
+    /// # Errors
+    /// The visitor's own (truncated input, a shift outside `0..=MAX_ROW_SHIFT`).
+    fn row_shifts(&mut self, values: &mut [i8]) -> Result<(), Self::Error>;
     /// One tensor of bf16 scales (as bits).
     ///
     /// # Errors
@@ -57,8 +67,9 @@ pub trait TensorVisitor {
 pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     /// Per-output-channel scales of a layer with `N` outputs: `()` for f32, bf16 bits for i8.
     type Scales<const N: usize>: Copy + PartialEq + core::fmt::Debug + Send + Sync;
-    /// A temporal layer's DC-row refinement: `()` for f32, `[i8; 50]` (1/256 steps) for i8.
-    type DcFine: Copy + PartialEq + core::fmt::Debug + Send + Sync;
+    /// One code per DCT row of a temporal layer (the DC-row refinement, the row shifts): `()` for
+    /// f32, `[i8; 50]` for i8.
+    type RowCodes: Copy + PartialEq + core::fmt::Debug + Send + Sync;
     /// The zero element.
     const ZERO: Self;
     /// The weight-file storage tag of this element type.
@@ -67,8 +78,8 @@ pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     fn widen(self) -> f32;
     /// Scales of an all-zero layer.
     fn unit_scales<const N: usize>() -> Self::Scales<N>;
-    /// The refinement of an all-zero layer.
-    fn unit_dc_fine() -> Self::DcFine;
+    /// The row codes of an all-zero layer (no refinement, no shift).
+    fn zero_row_codes() -> Self::RowCodes;
     /// Applies the per-output-channel scales to one accumulated output row.
     fn rescale<const N: usize>(row: &mut [f32; N], scales: &Self::Scales<N>);
     /// A temporal layer's parts as int8: `Some` for i8 storage, `None` for f32 (which the layer
@@ -76,13 +87,18 @@ pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
     fn as_int8_temporal<'a>(
         weight: &'a [[Self; FRAMES_IN]; FRAMES_IN],
         scales: &'a Self::Scales<FRAMES_IN>,
-        dc_fine: &'a Self::DcFine,
+        dc_fine: &'a Self::RowCodes,
+        row_shift: &'a Self::RowCodes,
     ) -> Option<Int8Temporal<'a>>;
-    /// Visits a temporal layer's DC-row refinement (nothing for f32).
+    /// Visits a temporal layer's DC-row refinement, then its row shifts (nothing for f32).
     ///
     /// # Errors
     /// The visitor's.
-    fn visit_dc_fine<V: TensorVisitor>(dc_fine: &mut Self::DcFine, visitor: &mut V) -> Result<(), V::Error>;
+    fn visit_row_codes<V: TensorVisitor>(
+        dc_fine: &mut Self::RowCodes,
+        row_shift: &mut Self::RowCodes,
+        visitor: &mut V,
+    ) -> Result<(), V::Error>;
     /// Visits one matrix's elements, then its scales (see [`crate::format`]).
     ///
     /// # Errors
@@ -96,7 +112,7 @@ pub trait Element: Copy + PartialEq + core::fmt::Debug + Send + Sync + 'static {
 
 impl Element for f32 {
     type Scales<const N: usize> = ();
-    type DcFine = ();
+    type RowCodes = ();
     const ZERO: Self = 0.0;
     const STORAGE: Storage = Storage::F32;
 
@@ -107,17 +123,22 @@ impl Element for f32 {
 
     fn unit_scales<const N: usize>() {}
 
-    fn unit_dc_fine() {}
+    fn zero_row_codes() {}
 
     #[inline(always)]
     fn rescale<const N: usize>(_row: &mut [f32; N], _scales: &()) {}
 
     #[inline(always)]
-    fn as_int8_temporal<'a>(_: &'a [[f32; FRAMES_IN]; FRAMES_IN], _: &'a (), _: &'a ()) -> Option<Int8Temporal<'a>> {
+    fn as_int8_temporal<'a>(
+        _: &'a [[f32; FRAMES_IN]; FRAMES_IN],
+        _: &'a (),
+        _: &'a (),
+        _: &'a (),
+    ) -> Option<Int8Temporal<'a>> {
         None
     }
 
-    fn visit_dc_fine<V: TensorVisitor>(_: &mut (), _: &mut V) -> Result<(), V::Error> {
+    fn visit_row_codes<V: TensorVisitor>(_: &mut (), _: &mut (), _: &mut V) -> Result<(), V::Error> {
         Ok(())
     }
 
@@ -135,7 +156,12 @@ pub struct Int8Temporal<'a> {
     pub scales: &'a [u16; FRAMES_IN],
     /// `[50]` refinement of row 0, in 1/256 steps.
     pub dc_fine: &'a [i8; FRAMES_IN],
+    /// `[50]` row shifts: row `i`'s weights are `q[i][o] · s[o] · 2^-shift[i]` (`shift[0]` unused).
+    pub row_shift: &'a [i8; FRAMES_IN],
 }
+
+/// The largest row shift (a gain of 2^4 = 16); a weight file with a larger one is refused.
+pub const MAX_ROW_SHIFT: i8 = 4;
 
 /// The f32 whose upper 16 bits are `bits` (a bf16 value, exactly).
 #[inline(always)]
@@ -145,7 +171,7 @@ pub fn bf16_to_f32(bits: u16) -> f32 {
 
 impl Element for i8 {
     type Scales<const N: usize> = [u16; N];
-    type DcFine = [i8; FRAMES_IN];
+    type RowCodes = [i8; FRAMES_IN];
     const ZERO: Self = 0;
     const STORAGE: Storage = Storage::Int8;
 
@@ -158,7 +184,7 @@ impl Element for i8 {
         [0x3F80; N] // 1.0
     }
 
-    fn unit_dc_fine() -> [i8; FRAMES_IN] {
+    fn zero_row_codes() -> [i8; FRAMES_IN] {
         [0; FRAMES_IN]
     }
 
@@ -174,12 +200,18 @@ impl Element for i8 {
         weight: &'a [[i8; FRAMES_IN]; FRAMES_IN],
         scales: &'a [u16; FRAMES_IN],
         dc_fine: &'a [i8; FRAMES_IN],
+        row_shift: &'a [i8; FRAMES_IN],
     ) -> Option<Int8Temporal<'a>> {
-        Some(Int8Temporal { weight, scales, dc_fine })
+        Some(Int8Temporal { weight, scales, dc_fine, row_shift })
     }
 
-    fn visit_dc_fine<V: TensorVisitor>(dc_fine: &mut [i8; FRAMES_IN], v: &mut V) -> Result<(), V::Error> {
-        v.i8s(dc_fine)
+    fn visit_row_codes<V: TensorVisitor>(
+        dc_fine: &mut [i8; FRAMES_IN],
+        row_shift: &mut [i8; FRAMES_IN],
+        v: &mut V,
+    ) -> Result<(), V::Error> {
+        v.i8s(dc_fine)?;
+        v.row_shifts(row_shift)
     }
 
     fn visit<V: TensorVisitor, const OUT: usize>(

@@ -6,7 +6,8 @@
 //! ```text
 //! offset  size  field
 //!  0      4     magic "IMWF"
-//!  4      2     version (2), u16 LE; version 1 (int8 without the DC refinement) is still read for f32
+//!  4      2     version (3), u16 LE; f32 files of versions 1 and 2 (the same layout) are still read,
+//!               int8 files of earlier versions (no DC refinement, no row shifts, int8 fc_in/fc_out) are not
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48
@@ -19,10 +20,12 @@
 //! Payload: `fc_in` matrix, `fc_in` `bias[27]`; (predictor with intention) `embedding[2][27]`;
 //! `blocks` × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
 //! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
-//! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); with int8
-//! storage its `OUT` bf16 scales (u16 LE) follow its `i8` elements, and a temporal matrix is
-//! followed by its 50 `i8` DC-row refinements (see [`crate::element`]). Every f32 and scale must
-//! be finite and scales non-negative.
+//! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); fc_in and
+//! fc_out are f32 in every storage. With int8 storage the other matrices' `OUT` bf16 scales
+//! (u16 LE) follow their `i8` elements, and a temporal matrix is
+//! followed by its 50 `i8` DC-row refinements and its 50 `i8` row shifts (see [`crate::element`]).
+//! Every f32 and scale must be finite, scales non-negative, row shifts within
+//! `0..=`[`MAX_ROW_SHIFT`].
 
 use core::fmt;
 
@@ -31,16 +34,16 @@ use crate::dims::{
     BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES,
 };
 use crate::element::Element;
-pub use crate::element::{Storage, TensorVisitor};
+pub use crate::element::{MAX_ROW_SHIFT, Storage, TensorVisitor};
 use crate::linear::{Linear, Matrix};
 use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, PredictorWeights};
 
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 2;
-/// The earlier version, still read for f32 files (their layout did not change).
-pub const VERSION_F32_ONLY: u16 = 1;
+pub const VERSION: u16 = 3;
+/// The earlier versions, still read for f32 files (their layout did not change).
+pub const VERSIONS_F32_ONLY: [u16; 2] = [1, 2];
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 32;
 /// The dims every file must carry, in header order.
@@ -164,6 +167,11 @@ pub enum FormatError {
         /// Byte offset of the value in the file.
         offset: usize,
     },
+    /// A temporal layer's row shift is outside `0..=MAX_ROW_SHIFT`.
+    BadRowShift {
+        /// Byte offset of the shift in the file.
+        offset: usize,
+    },
 }
 
 impl fmt::Display for FormatError {
@@ -197,6 +205,9 @@ impl fmt::Display for FormatError {
             Self::Truncated => write!(f, "payload ends before the last tensor"),
             Self::TrailingBytes { count } => write!(f, "{count} bytes left after the last tensor"),
             Self::NonFinite { offset } => write!(f, "weight at byte {offset} is not finite"),
+            Self::BadRowShift { offset } => {
+                write!(f, "row shift at byte {offset} is outside 0..={MAX_ROW_SHIFT}")
+            }
         }
     }
 }
@@ -206,7 +217,8 @@ impl core::error::Error for FormatError {}
 /// Reads and checks the header of `bytes`, and the payload's length and checksum.
 ///
 /// # Errors
-/// Any [`FormatError`] but `WrongKind`, `WrongStorage`, `Truncated`, `TrailingBytes`, `NonFinite`.
+/// Any [`FormatError`] but `WrongKind`, `WrongStorage`, `Truncated`, `TrailingBytes`, `NonFinite`,
+/// `BadRowShift`.
 pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     let (head, payload) = bytes.split_at_checked(HEADER_LEN).ok_or(FormatError::TooShort { len: bytes.len() })?;
     let u16_at = |i: usize| head.get(i..).and_then(<[u8]>::first_chunk).map_or(0, |b| u16::from_le_bytes(*b));
@@ -216,7 +228,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     }
     let version = u16_at(4);
     let storage_byte = head.get(7).copied().unwrap_or(u8::MAX);
-    if version != VERSION && !(version == VERSION_F32_ONLY && storage_byte == Storage::F32 as u8) {
+    if version != VERSION && !(VERSIONS_F32_ONLY.contains(&version) && storage_byte == Storage::F32 as u8) {
         return Err(FormatError::UnsupportedVersion { found: version });
     }
     let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
@@ -355,6 +367,15 @@ impl TensorVisitor for PayloadReader<'_> {
         Ok(())
     }
 
+    fn row_shifts(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+        let start = self.pos;
+        self.i8s(values)?;
+        match values.iter().position(|s| !(0..=MAX_ROW_SHIFT).contains(s)) {
+            Some(i) => Err(FormatError::BadRowShift { offset: start.saturating_add(i) }),
+            None => Ok(()),
+        }
+    }
+
     fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
         let start = self.pos;
         let chunk = self.take(values.len().checked_mul(2).ok_or(FormatError::Truncated)?)?;
@@ -403,9 +424,9 @@ impl<E: Element> Backbone<E> {
     ) -> Result<(), V::Error> {
         self.fc_in.visit(v)?;
         between(v)?;
-        for Block { temporal, dc_fine, alpha, beta } in self.used_blocks_mut() {
+        for Block { temporal, dc_fine, row_shift, alpha, beta } in self.used_blocks_mut() {
             temporal.visit(v)?;
-            E::visit_dc_fine(dc_fine, v)?;
+            E::visit_row_codes(dc_fine, row_shift, v)?;
             v.f32s(alpha)?;
             v.f32s(beta)?;
         }
@@ -466,6 +487,10 @@ mod write {
         fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
             self.0.extend(values.iter().flat_map(|v| v.to_le_bytes()));
             Ok(())
+        }
+
+        fn row_shifts(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+            self.i8s(values)
         }
 
         fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
@@ -541,6 +566,10 @@ mod tests {
         }
         fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
             values.iter_mut().enumerate().for_each(|(i, v)| *v = (i % 255) as i8);
+            Ok(())
+        }
+        fn row_shifts(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+            values.iter_mut().enumerate().for_each(|(i, v)| *v = (i % (MAX_ROW_SHIFT as usize + 1)) as i8);
             Ok(())
         }
         fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {
@@ -643,6 +672,11 @@ mod tests {
                 let flipped = bad[byte];
                 let u16_at = |i: usize| u16::from_le_bytes([bad[i], bad[i + 1]]);
                 let u32_at = |i: usize| u32::from_le_bytes([bad[i], bad[i + 1], bad[i + 2], bad[i + 3]]);
+                // Version 1 or 2 (a flip of version 3's bit 0 or 1) is valid for an f32 file.
+                if (4..6).contains(&byte) && VERSIONS_F32_ONLY.contains(&u16_at(4)) {
+                    assert!(read_predictor(&bad, &mut *f.weights).is_ok());
+                    continue;
+                }
                 let error = match byte {
                     0..4 => FormatError::BadMagic,
                     4..6 => FormatError::UnsupportedVersion { found: u16_at(4) },
@@ -686,18 +720,21 @@ mod tests {
     #[test]
     fn wrong_version_kind_and_storage_are_named() {
         let mut f = Fixture::new();
-        let mut v3 = f.file.clone();
-        v3[4..6].copy_from_slice(&3u16.to_le_bytes());
-        f.rejects(&v3, FormatError::UnsupportedVersion { found: 3 });
-        // Version 1 is still read for f32 files (same layout), never for int8 ones (no DC refinement).
-        let mut v1 = f.file.clone();
-        v1[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
-        assert!(read_predictor(&v1, &mut *f.weights).is_ok());
-        assert!(*f.weights == *f.expected);
-        let mut v1_int8 = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
-        v1_int8[4..6].copy_from_slice(&VERSION_F32_ONLY.to_le_bytes());
-        let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
-        assert_eq!(read_predictor(&v1_int8, &mut *q), Err(FormatError::UnsupportedVersion { found: 1 }));
+        let mut v4 = f.file.clone();
+        v4[4..6].copy_from_slice(&4u16.to_le_bytes());
+        f.rejects(&v4, FormatError::UnsupportedVersion { found: 4 });
+        // Versions 1 and 2 are still read for f32 files (same layout), never for int8 ones (no DC
+        // refinement, no row shifts).
+        for old in VERSIONS_F32_ONLY {
+            let mut f32_file = f.file.clone();
+            f32_file[4..6].copy_from_slice(&old.to_le_bytes());
+            assert!(read_predictor(&f32_file, &mut *f.weights).is_ok());
+            assert!(*f.weights == *f.expected);
+            let mut int8_file = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
+            int8_file[4..6].copy_from_slice(&old.to_le_bytes());
+            let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
+            assert_eq!(read_predictor(&int8_file, &mut *q), Err(FormatError::UnsupportedVersion { found: old }));
+        }
 
         let classifier_file = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
         f.rejects(&classifier_file, FormatError::WrongKind { wanted: "predictor", found: ModelKind::Classifier });
@@ -747,8 +784,10 @@ mod tests {
         let mut weights = Box::new(PredictorWeights::<i8>::zeroed(true));
         let good = predictor(&mut *weights);
         let expected = weights.clone();
-        // fc_in's scales follow its 27 × 27 i8 elements.
-        let offset = HEADER_LEN + FEATURES * FEATURES + 2 * 5;
+        // Block 0's temporal scales follow fc_in (f32 elements and bias), the embedding and the
+        // temporal layer's 50 × 50 i8 elements.
+        let fc_in = (FEATURES * FEATURES + FEATURES) * 4;
+        let offset = HEADER_LEN + fc_in + 4 * INTENTIONS * FEATURES + FRAMES_IN * FRAMES_IN + 2 * 5;
         assert_eq!(u16::from_le_bytes([good[offset], good[offset + 1]]), 0x3C05);
         for bits in [0xBF80u16, 0x8001, 0x7F80, 0xFF80, 0x7FC0] {
             let mut bad = good.clone();
@@ -765,6 +804,29 @@ mod tests {
             refresh(&mut zero);
             assert!(read_predictor(&zero, &mut *weights).is_ok(), "{bits:#06x}");
         }
+    }
+
+    #[test]
+    fn row_shifts_outside_their_range_are_rejected() {
+        let mut weights = Box::new(PredictorWeights::<i8>::zeroed(true));
+        let good = predictor(&mut *weights);
+        let expected = weights.clone();
+        // Block 0's row shifts follow fc_in (f32 elements and bias), the embedding, block 0's
+        // temporal matrix (elements, scales) and its DC refinement.
+        let fc_in = (FEATURES * FEATURES + FEATURES) * 4;
+        let temporal = FRAMES_IN * FRAMES_IN + 2 * FRAMES_IN;
+        let start = HEADER_LEN + fc_in + 4 * INTENTIONS * FEATURES + temporal + FRAMES_IN;
+        let shifts: Vec<i8> = good[start..start + FRAMES_IN].iter().map(|&b| b as i8).collect();
+        assert_eq!(shifts, (0..FRAMES_IN).map(|i| (i % 5) as i8).collect::<Vec<_>>());
+        for (i, value) in [(0usize, -1i8), (7, MAX_ROW_SHIFT + 1), (49, i8::MAX), (12, i8::MIN)] {
+            let mut bad = good.clone();
+            bad[start + i] = value as u8;
+            refresh(&mut bad);
+            assert_eq!(read_predictor(&bad, &mut *weights), Err(FormatError::BadRowShift { offset: start + i }));
+            assert!(read_predictor(&good, &mut *weights).is_ok());
+            assert!(*weights == *expected);
+        }
+        assert!(FormatError::BadRowShift { offset: 9 }.to_string().contains("byte 9"));
     }
 
     #[test]

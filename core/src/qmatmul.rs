@@ -8,11 +8,17 @@
 //! (√50 × the window's mean position, metres), tens of times larger than the motion coefficients
 //! `i ≥ 1`. Quantized with them to one 16-bit scale per row, it left the motion coefficients a
 //! few bits and cost a siMLPe model +45 % body error; so its term is one f32 multiply-add per
-//! output, and the integer sum covers the 49 motion coefficients. Every scale, in order:
+//! output, and the integer sum covers the 49 motion coefficients.
+//!
+//! **The row shifts fold into the activations.** Motion row `i`'s weights were quantized after a
+//! gain of `2^e[i]` (`e = row_shift`, see [`crate::quantize`]): `W[i][o] ≈ q[i][o] · s[o] · 2^-e[i]`.
+//! So the kernel multiplies activation `i` by `2^-e[i]` (exact) before rounding it, and the integer
+//! sum needs no change. Every scale, in order:
 //!
 //! ```text
-//! 1. activations, per row f:  k[f] = 14 − ⌊log2 max_{i≥1} |x[f][i]|⌋, clamped to ±K_LIMIT, so max |x|·2^k ∈ [2^14, 2^15)
-//!                             a[f][i] = round_half_even(x[f][i] · 2^k[f]), saturated to i16, i ≥ 1   (exact power-of-two scale)
+//! 1. activations, per row f:  y[f][i] = x[f][i] · 2^-e[i]   (exact), i ≥ 1
+//!                             k[f] = 14 − ⌊log2 max_{i≥1} |y[f][i]|⌋, clamped to ±K_LIMIT, so max |y|·2^k ∈ [2^14, 2^15)
+//!                             a[f][i] = round_half_even(y[f][i] · 2^k[f]), saturated to i16   (exact power-of-two scale)
 //! 2. weights, per layer:      w[o][i] = q[i][o] widened to i16, output-major, i ≥ 1;
 //!                             dc[o] = (256 · q[0][o] + fine[o]) · (s[o] · 2^-8)   (exact in f32)
 //! 3. products:                acc[f][o] = Σ_{i≥1} a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 49 · 32768 · 128 < 2^31)
@@ -34,7 +40,7 @@
 //! loop over unpacked i16 values; tests compare it with the tiled kernel bit for bit.
 
 use crate::dims::FRAMES_IN;
-use crate::element::{Int8Temporal, bf16_to_f32};
+use crate::element::{Int8Temporal, MAX_ROW_SHIFT, bf16_to_f32};
 
 /// Pairs of motion coefficients `1..50` (the last one padded with 0).
 pub const PAIRS: usize = FRAMES_IN / 2;
@@ -85,20 +91,31 @@ fn dual_mac(acc: i32, x: u32, w: u32) -> i32 {
     acc.wrapping_add(lo).wrapping_add(hi)
 }
 
-/// Step 1 for one row: writes the packed i16 activations of the motion coefficients `x[1..50]`
-/// and returns their exponent `k`.
+/// Step 1 for one row: writes the packed i16 activations of the motion coefficients
+/// `x[1..50] · gain[1..50]` (`gain[i] = 2^-e[i]`) and returns their exponent `k`.
 #[inline(always)]
-fn quantize_row(x: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
-    // The largest |x| as bits: shifted left by one, a float's bit pattern loses its sign and
+fn quantize_row(x: &[f32; FRAMES_IN], gain: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
+    let mut y = *x;
+    for (v, g) in y.iter_mut().zip(gain) {
+        *v *= g;
+    }
+    // The largest |y| as bits: shifted left by one, a float's bit pattern loses its sign and
     // orders like its magnitude.
-    let max_bits = x.iter().skip(1).fold(0u32, |max, v| max.max(v.to_bits() << 1));
+    let max_bits = y.iter().skip(1).fold(0u32, |max, v| max.max(v.to_bits() << 1));
     let exponent = ((max_bits >> 24) as i32).wrapping_sub(127);
     let k = 14i32.wrapping_sub(exponent).clamp(-K_LIMIT, K_LIMIT);
     let scale = pow2(k);
     for (p, word) in out.iter_mut().enumerate() {
-        *word = pack(to_i16(motion(x, p, 0) * scale), to_i16(motion(x, p, 1) * scale));
+        *word = pack(to_i16(motion(&y, p, 0) * scale), to_i16(motion(&y, p, 1) * scale));
     }
     k
+}
+
+/// The activation gains of a layer's rows, `gain[i] = 2^-e[i]` (exact; `e` is clamped to
+/// `0..=MAX_ROW_SHIFT`, which the weight file guarantees already).
+#[inline(always)]
+fn row_gains(m: Int8Temporal<'_>) -> [f32; FRAMES_IN] {
+    m.row_shift.map(|e| pow2(i32::from(e.clamp(0, MAX_ROW_SHIFT)).wrapping_neg()))
 }
 
 /// Step 2: the layer's motion-coefficient weights widened to i16 pairs, output-major (word
@@ -142,10 +159,11 @@ fn products<const R: usize, const TR: usize, const TC: usize>(
 ) {
     const { assert!(R.is_multiple_of(TR)) };
     let (weights, dc) = pack_weights(m);
+    let gain = row_gains(m);
     let mut rows = [[0u32; PAIRS]; R];
     let mut back = [0.0f32; R];
     for ((packed, back), x) in rows.iter_mut().zip(back.iter_mut()).zip(a) {
-        *back = pow2(quantize_row(x, packed).wrapping_neg());
+        *back = pow2(quantize_row(x, &gain, packed).wrapping_neg());
     }
     let (row_tiles, _) = rows.as_chunks::<TR>();
     let (back_tiles, _) = back.as_chunks::<TR>();
@@ -222,9 +240,10 @@ fn pair<const TR: usize, const TC: usize, const P: usize>(
 /// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal()`] must equal
 /// bit for bit (tests).
 pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
+    let gain = row_gains(m);
     for (x, out_row) in a.iter().zip(out.iter_mut()) {
         let mut packed = [0u32; PAIRS];
-        let k = quantize_row(x, &mut packed);
+        let k = quantize_row(x, &gain, &mut packed);
         // values[i] for the motion coefficients i = 1..50
         let values: [i32; FRAMES_IN] = core::array::from_fn(|i| {
             let word = packed.get(i.wrapping_sub(1) / 2).copied().unwrap_or(0);
@@ -259,12 +278,14 @@ mod tests {
         *state >> 8
     }
 
-    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50], [i8; 50]) {
+    /// Random weights, scales, DC refinements and row shifts (every shift `0..=MAX_ROW_SHIFT`).
+    fn layer(seed: u32) -> ([[i8; 50]; 50], [u16; 50], [i8; 50], [i8; 50]) {
         let mut s = seed;
         let weight = core::array::from_fn(|_| core::array::from_fn(|_| (lcg(&mut s) % 255) as i8));
         let scales = core::array::from_fn(|_| 0x3A00 + (lcg(&mut s) % 512) as u16);
         let fine = core::array::from_fn(|_| (lcg(&mut s) % 255) as i8);
-        (weight, scales, fine)
+        let shift = core::array::from_fn(|i| (lcg(&mut s) % (MAX_ROW_SHIFT as u32 + 1)) as i8 * i8::from(i > 0));
+        (weight, scales, fine, shift)
     }
 
     fn activations(seed: u32) -> [[f32; 50]; 27] {
@@ -289,8 +310,8 @@ mod tests {
     #[test]
     fn every_tiling_equals_the_reference() {
         for seed in 1..6 {
-            let (weight, scales, fine) = layer(seed);
-            let m = Int8Temporal { weight: &weight, scales: &scales, dc_fine: &fine };
+            let (weight, scales, fine, shift) = layer(seed);
+            let m = Int8Temporal { weight: &weight, scales: &scales, dc_fine: &fine, row_shift: &shift };
             let a = activations(seed * 7);
             let mut want = [[0.0f32; 50]; 27];
             reference(m, &a, &mut want);
@@ -306,28 +327,37 @@ mod tests {
     }
 
     /// The result is within the quantization error of the f32 product with the dequantized
-    /// weights (the DC row refined): the DC term is exact f32, the motion coefficients keep 15
-    /// bits of each row's largest motion coefficient.
+    /// weights (the DC row refined, row `i` divided by `2^shift[i]`): the DC term is exact f32,
+    /// the motion coefficients keep 15 bits of each row's largest shifted motion coefficient.
     #[test]
     fn matches_the_dequantized_f32_product() {
-        let (weight, scales, fine) = layer(3);
-        let m = Int8Temporal { weight: &weight, scales: &scales, dc_fine: &fine };
+        let (weight, scales, fine, shift) = layer(3);
+        for shifted in [false, true] {
+            let shift = if shifted { shift } else { [0; 50] };
+            let m = Int8Temporal { weight: &weight, scales: &scales, dc_fine: &fine, row_shift: &shift };
+            within_the_quantization_error(m);
+        }
+    }
+
+    fn within_the_quantization_error(m: Int8Temporal<'_>) {
+        let (weight, scales, fine, shift) = (m.weight, m.scales, m.dc_fine, m.row_shift);
         let a = activations(11);
         let mut got = [[0.0f32; 50]; 27];
         temporal(m, &a, &mut got);
+        let gain = |i: usize| 0.5f64.powi(i32::from(shift[i]));
         for f in 0..27 {
-            let row_max = a[f].iter().skip(1).map(|v| v.abs()).fold(0.0, f32::max);
+            let row_max = (1..50).map(|i| f64::from(a[f][i]).abs() * gain(i)).fold(0.0, f64::max);
             for o in 0..50 {
                 let scale = f64::from(bf16_to_f32(scales[o]));
                 let mut exact = f64::from(a[f][0]) * (f64::from(weight[0][o]) + f64::from(fine[o]) / 256.0) * scale;
                 let mut bound = 0.0f64;
                 for i in 1..50 {
                     let w = f64::from(weight[i][o]) * scale;
-                    exact += f64::from(a[f][i]) * w;
+                    exact += f64::from(a[f][i]) * gain(i) * w;
                     bound += w.abs();
                 }
-                // half a step of 2^-k per motion coefficient, k from the row's largest one
-                let step = f64::from(row_max) / 16_384.0;
+                // half a step of 2^-k per shifted motion coefficient, k from the row's largest one
+                let step = row_max / 16_384.0;
                 let tolerance = bound * step / 2.0 + exact.abs() * 1e-6 + 1e-30;
                 assert!((f64::from(got[f][o]) - exact).abs() <= tolerance, "{f},{o}: {} vs {exact}", got[f][o]);
             }

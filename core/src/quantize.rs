@@ -9,8 +9,26 @@
 //! of absolute positions, the largest activation by far, so its rounding error dominated: with 7
 //! bits, a siMLPe model lost 45–66 % body accuracy (zeroing that row in f32 and int8 alike closed
 //! the gap, measured).
-//! Biases, LayerNorm gains/offsets and the intention embedding stay f32: together they are
-//! 11 KB, and quantizing them would buy nothing the flash budget needs.
+//!
+//! **Row shifts.** Before the per-channel quantization, each motion row `i ≥ 1` of a temporal
+//! layer is multiplied by `2^e[i]` ([`row_shifts`]: the largest `e ≤ ROW_SHIFT_USED` that keeps
+//! the row's largest weight at or below the layer's), so rows of small weights get up to 4×
+//! finer steps; the channel scales follow the shifted rows. The integer kernel divides activation
+//! `i` by `2^e[i]` exactly (see [`crate::qmatmul`]), so the product is unchanged but for rounding.
+//! The steps of the rows that set a channel's maximum grow by at most 4×. Measured by rounding
+//! only the temporal layers in f32 ("fake quantization"), body / right-hand error over f32, every
+//! 3rd window:
+//!
+//! | shifts up to | none | 1 | **2** | 3 | never raising a channel's maximum | minimising Σ step² |
+//! |---|---|---|---|---|---|---|
+//! | authors' predictor, receiver fold 9 | +2.88 % / +2.81 % | +2.47 % | **+1.60 % / +1.59 %** | +1.85 % | +2.88 % | +2.16 % |
+//! | receiver predictor (IntentMotion + warm-up, seed 888), fold 8, a training fold | +2.26 % / +1.43 % | +0.56 % / +0.01 % | **+0.53 % / +0.01 %** | +0.59 % / −0.12 % | | +2.04 % / +2.01 % |
+//!
+//! **What stays f32.** fc_in and fc_out (27 × 27 each, 1.5 % of the weights, 4.3 KB more per
+//! model than int8): rounding them alone cost a trained receiver predictor +0.84 % body and
+//! +1.91 % right-hand error (fake-quantized, fold 8 of a model trained on folds 0–8), more than
+//! all 48 temporal layers with row shifts (+0.53 % / +0.01 %). Biases, LayerNorm gains/offsets
+//! and the intention embedding: 11 KB, and quantizing them would buy nothing the flash needs.
 
 use crate::element::bf16_to_f32;
 use crate::linear::{Linear, Matrix};
@@ -18,6 +36,10 @@ use crate::weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights}
 
 /// Largest magnitude of a quantized weight.
 pub const Q_MAX: f32 = 127.0;
+
+/// The largest row shift [`row_shifts`] chooses (a gain of 4; the format allows up to
+/// [`crate::element::MAX_ROW_SHIFT`]).
+pub const ROW_SHIFT_USED: i8 = 2;
 
 /// The smallest bf16 (as bits) that is ≥ `x`, for finite `x ≥ 0`.
 pub fn bf16_at_least(x: f32) -> u16 {
@@ -58,6 +80,32 @@ pub fn dc_refinement<const N: usize>(w: &Matrix<f32, N, N>, q: &Matrix<i8, N, N>
     })
 }
 
+/// A temporal layer's row shifts: `e[0] = 0` (the DC row is refined instead), and for each
+/// motion row `i ≥ 1` the largest `e ≤ ROW_SHIFT_USED` with `max_o |W[i][o]| · 2^e ≤ max |W|`
+/// (0 for an all-zero row).
+pub fn row_shifts<const N: usize>(w: &Matrix<f32, N, N>) -> [i8; N] {
+    let row_max = |row: &[f32; N]| row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let layer_max = w.weight.iter().map(row_max).fold(0.0f32, f32::max);
+    let mut shifts = [0i8; N];
+    for (shift, row) in shifts.iter_mut().zip(&w.weight).skip(1) {
+        let max = row_max(row);
+        if max > 0.0 {
+            *shift = (0..=ROW_SHIFT_USED).rev().find(|&e| max * f32::from(1u8 << e) <= layer_max).unwrap_or(0);
+        }
+    }
+    shifts
+}
+
+/// `W[i][o] · 2^e[i]`, the rows [`row_shifts`] chose multiplied by their gains (exact: powers of two).
+pub fn shifted<const N: usize>(w: &Matrix<f32, N, N>, shifts: &[i8; N]) -> Matrix<f32, N, N> {
+    let mut out = w.clone();
+    for (row, &e) in out.weight.iter_mut().zip(shifts) {
+        let gain = f32::from(1u8 << e.clamp(0, 7));
+        row.iter_mut().for_each(|v| *v *= gain);
+    }
+    out
+}
+
 impl<const IN: usize, const OUT: usize> Linear<f32, IN, OUT> {
     /// Quantized weights, same f32 bias.
     pub fn quantize(&self) -> Linear<i8, IN, OUT> {
@@ -66,20 +114,23 @@ impl<const IN: usize, const OUT: usize> Linear<f32, IN, OUT> {
 }
 
 impl Backbone<f32> {
-    /// Every used matrix quantized (unused blocks stay zeroed); LayerNorm parameters and biases unchanged.
+    /// Every used temporal matrix quantized (unused blocks stay zeroed); fc_in, fc_out, LayerNorm
+    /// parameters and biases unchanged (f32).
     pub fn quantize(&self) -> Backbone<i8> {
         Backbone {
-            fc_in: self.fc_in.quantize(),
+            fc_in: self.fc_in.clone(),
             blocks: core::array::from_fn(|i| match self.used_blocks().get(i) {
                 Some(b) => {
-                    let temporal = b.temporal.quantize();
-                    let dc_fine = dc_refinement(&b.temporal, &temporal);
-                    Block { temporal, dc_fine, alpha: b.alpha, beta: b.beta }
+                    let row_shift = row_shifts(&b.temporal);
+                    let gained = shifted(&b.temporal, &row_shift);
+                    let temporal = gained.quantize();
+                    let dc_fine = dc_refinement(&gained, &temporal);
+                    Block { temporal, dc_fine, row_shift, alpha: b.alpha, beta: b.beta }
                 }
                 None => Block::zeroed(),
             }),
             depth: self.depth,
-            fc_out: self.fc_out.quantize(),
+            fc_out: self.fc_out.clone(),
         }
     }
 }
@@ -168,6 +219,39 @@ mod tests {
             assert!((refined - w[0][o]).abs() <= scale / 256.0, "{o}: {refined} vs {}", w[0][o]);
             assert!((refined - w[0][o]).abs() <= (coarse - w[0][o]).abs() + 1e-9, "{o}");
         }
+    }
+
+    /// A row of small weights is shifted up (and gets finer steps); a row that already holds the
+    /// layer's largest weight, the DC row and a zero row are not; no shift exceeds the cap.
+    #[test]
+    fn row_shifts_lift_rows_of_small_weights_only() {
+        let w: [[f32; 5]; 5] = core::array::from_fn(|i| {
+            core::array::from_fn(|o| {
+                let v = 0.1 + 0.01 * o as f32;
+                match i {
+                    0 => 0.001 * v, // the DC row: never shifted
+                    1 => v,         // holds the layer's maximum
+                    2 => v / 3.0,   // 1/3 of it: shift 1
+                    3 => v / 100.0, // tiny: the cap
+                    _ => 0.0,       // zero
+                }
+            })
+        });
+        let m = Matrix::<f32, 5, 5> { weight: w, scales: () };
+        assert_eq!(row_shifts(&m), [0, 0, 1, ROW_SHIFT_USED, 0]);
+        // The shifted row's error shrinks by its gain, the row that sets the maximum keeps its own.
+        let plain = dequantized(&m.quantize());
+        let shifts = row_shifts(&m);
+        let gained = shifted(&m, &shifts);
+        let q = gained.quantize();
+        let with: [[f32; 5]; 5] = core::array::from_fn(|i| {
+            core::array::from_fn(|o| f32::from(q.weight[i][o]) * bf16_to_f32(q.scales[o]) / f32::from(1u8 << shifts[i]))
+        });
+        let err = |d: &[[f32; 5]; 5], i: usize| (0..5).map(|o| (d[i][o] - w[i][o]).abs()).fold(0.0f32, f32::max);
+        let step = bf16_to_f32(q.scales[4]);
+        assert!(err(&with, 3) <= step / 2.0 / 4.0 * 1.0001, "{} > {}", err(&with, 3), step / 8.0);
+        assert!(err(&with, 1) <= step / 2.0 * 1.0001);
+        assert!(err(&with, 3) < err(&plain, 3) || err(&plain, 3) == 0.0);
     }
 
     /// The int8 kernel computes `(Σ x·q) · scale`, i.e. the product with the dequantized matrix

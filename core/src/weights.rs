@@ -20,7 +20,9 @@ pub struct Block<E: Element> {
     /// Temporal Linear 50→50 over the DCT coefficients of each feature.
     pub temporal: Matrix<E, FRAMES_IN, FRAMES_IN>,
     /// Refinement of the temporal layer's DC row (int8 storage, see [`crate::element`]).
-    pub dc_fine: E::DcFine,
+    pub dc_fine: E::RowCodes,
+    /// Power-of-two gains of the temporal layer's rows (int8 storage, see [`crate::element`]).
+    pub row_shift: E::RowCodes,
     /// LayerNorm gain per feature.
     pub alpha: [f32; FEATURES],
     /// LayerNorm offset per feature.
@@ -33,16 +35,21 @@ pub struct Block<E: Element> {
 /// that much cheaper). The storage is fixed at [`BLOCKS`], so every model has one type whatever
 /// its depth; the unused blocks are [`Block::zeroed`] (a zero block is the identity, `z + LN(0) = z`,
 /// but it is skipped, not run).
+///
+/// fc_in and fc_out stay f32 in every storage: 1.5 % of the weights, 4.3 KB more per model
+/// than int8, and their int8 rounding alone cost a trained receiver predictor +0.84 % body and
+/// +1.91 % right-hand error (fake-quantized, fold 8), more than the 48 temporal layers' with
+/// row shifts (+0.53 % / +0.01 %); see [`crate::quantize`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Backbone<E: Element> {
-    /// Linear 27→27 applied to each of the 50 DCT rows.
-    pub fc_in: Linear<E, FEATURES, FEATURES>,
+    /// Linear 27→27 applied to each of the 50 DCT rows (f32 in every storage).
+    pub fc_in: Linear<f32, FEATURES, FEATURES>,
     /// The residual blocks; `blocks[..depth]` are used, the rest are zeroed.
     pub blocks: [Block<E>; BLOCKS],
     /// Blocks in use, `1..=BLOCKS` (the weight file's `blocks`).
     pub depth: usize,
-    /// Linear 27→27 applied to each of the 50 DCT rows after the blocks.
-    pub fc_out: Linear<E, FEATURES, FEATURES>,
+    /// Linear 27→27 applied to each of the 50 DCT rows after the blocks (f32 in every storage).
+    pub fc_out: Linear<f32, FEATURES, FEATURES>,
 }
 
 /// How many frames one forward pass of a predictor was trained to predict.
@@ -102,7 +109,13 @@ pub struct ClassifierWeights<E: Element> {
 impl<E: Element> Block<E> {
     /// A block with zero temporal weights and the LayerNorm identity (`alpha = 1`, `beta = 0`).
     pub fn zeroed() -> Self {
-        Self { temporal: Matrix::zeroed(), dc_fine: E::unit_dc_fine(), alpha: [1.0; FEATURES], beta: [0.0; FEATURES] }
+        Self {
+            temporal: Matrix::zeroed(),
+            dc_fine: E::zero_row_codes(),
+            row_shift: E::zero_row_codes(),
+            alpha: [1.0; FEATURES],
+            beta: [0.0; FEATURES],
+        }
     }
 
     /// The temporal layer, `[R][50] → [R][50]`: the f32 kernel for f32 weights, the integer
@@ -110,7 +123,7 @@ impl<E: Element> Block<E> {
     #[inline]
     pub fn apply_temporal<const R: usize>(&self, input: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
         let Matrix { weight, scales } = &self.temporal;
-        match E::as_int8_temporal(weight, scales, &self.dc_fine) {
+        match E::as_int8_temporal(weight, scales, &self.dc_fine, &self.row_shift) {
             Some(int8) => qmatmul::temporal(int8, input, out),
             None => self.temporal.apply(input, out),
         }

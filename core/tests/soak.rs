@@ -25,7 +25,7 @@ use std::alloc::System;
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
-use intentmotion_core::format::{FormatError, TensorVisitor};
+use intentmotion_core::format::{FormatError, MAX_ROW_SHIFT, TensorVisitor};
 use intentmotion_core::protocol::{
     LINE_CAPACITY, LineBuffer, ProtocolError, REPLY_CAPACITY, ReplyFormat, Response, Session, write_reply,
 };
@@ -76,6 +76,10 @@ impl TensorVisitor for Fill<'_> {
     }
     fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
         values.iter_mut().for_each(|v| *v = self.0.next() as i8);
+        Ok(())
+    }
+    fn row_shifts(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+        values.iter_mut().for_each(|v| *v = (self.0.next() % (MAX_ROW_SHIFT as u64 + 1)) as i8);
         Ok(())
     }
     fn bf16s(&mut self, values: &mut [u16]) -> Result<(), FormatError> {

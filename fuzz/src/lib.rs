@@ -8,7 +8,7 @@
 use std::io::{Cursor, Write};
 use std::path::PathBuf;
 
-use intentmotion_core::format::{FormatError, TensorVisitor};
+use intentmotion_core::format::{FormatError, MAX_ROW_SHIFT, TensorVisitor};
 use intentmotion_core::{
     BLOCKS, ClassifierWeights, FEATURES, FRAMES_IN, Frame, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, Linear,
     PredictorWeights,
@@ -84,7 +84,8 @@ impl Rng {
     }
 }
 
-/// Fills every tensor with small random values: f32 in ±`scale`, any i8, bf16 scales in [0, 0.03).
+/// Fills every tensor with small random values: f32 in ±`scale`, any i8, row shifts in
+/// `0..=MAX_ROW_SHIFT`, bf16 scales in [0, 0.03).
 pub struct RandomFill<'a>(pub &'a mut Rng, pub f32);
 
 impl TensorVisitor for RandomFill<'_> {
@@ -97,6 +98,11 @@ impl TensorVisitor for RandomFill<'_> {
 
     fn i8s(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
         values.iter_mut().for_each(|v| *v = self.0.next_u64() as i8);
+        Ok(())
+    }
+
+    fn row_shifts(&mut self, values: &mut [i8]) -> Result<(), FormatError> {
+        values.iter_mut().for_each(|v| *v = self.0.below(MAX_ROW_SHIFT as u64 + 1) as i8);
         Ok(())
     }
 

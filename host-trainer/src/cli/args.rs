@@ -62,8 +62,8 @@ pub struct EvalArgs {
     /// Threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
-    /// Evaluate the int8 models: the weights quantized exactly as `INTENTMOTION_WEIGHT_STORAGE=int8`
-    /// quantizes them for the firmware.
+    /// Evaluate on int8 tables: an f32 file quantized exactly as `INTENTMOTION_WEIGHT_STORAGE=int8`
+    /// quantizes it for the firmware, an int8 file (`export --int8`) as it is.
     #[arg(long)]
     pub int8: bool,
     /// Score the observed-window intention as a stream classifying every K-th frame sees it

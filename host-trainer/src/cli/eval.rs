@@ -2,9 +2,10 @@
 //! forward pass for a one-shot predictor), and the baselines. The report and the table's first
 //! line say which.
 
-use intentmotion_core::FRAMES_OUT;
+use intentmotion_core::{ClassifierWeights, Element, FRAMES_OUT, PredictorWeights, Storage};
+use intentmotion_trainer::data::Trial;
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
-use intentmotion_trainer::model_file::{load_classifier, load_predictor};
+use intentmotion_trainer::model_file::{load_classifier, load_classifier_int8, load_predictor, load_predictor_int8};
 use intentmotion_trainer::plot;
 use intentmotion_trainer::report::{self, ReportContext};
 use intentmotion_trainer::timing::{TimingReport, intention_timing};
@@ -28,8 +29,27 @@ pub fn run(args: &Args) -> CliResult {
     let Args { data, eval } = args;
     let (trials, line) = evaluation_trials(data)?;
     eprintln!("{line}");
-    let predictor = eval.weights.as_deref().map(load_predictor).transpose()?;
-    let classifier = eval.classifier.as_deref().map(load_classifier).transpose()?;
+    if eval.int8 {
+        // f32 files quantized as `build.rs` does, int8 files (`export --int8`) as they are
+        let predictor = eval.weights.as_deref().map(load_predictor_int8).transpose()?;
+        let classifier = eval.classifier.as_deref().map(load_classifier_int8).transpose()?;
+        report(args, &trials, line, predictor.as_deref(), classifier.as_deref())
+    } else {
+        let predictor = eval.weights.as_deref().map(load_predictor).transpose()?;
+        let classifier = eval.classifier.as_deref().map(load_classifier).transpose()?;
+        report(args, &trials, line, predictor.as_deref(), classifier.as_deref())
+    }
+}
+
+/// Evaluates the loaded models (f32 or int8 tables) and writes what `args` asks for.
+fn report<E: Element>(
+    args: &Args,
+    trials: &[Trial],
+    line: String,
+    predictor: Option<&PredictorWeights<E>>,
+    classifier: Option<&ClassifierWeights<E>>,
+) -> CliResult {
+    let Args { data, eval } = args;
     let cfg = EvalConfig {
         hand: eval.hand,
         stride: eval.stride,
@@ -38,38 +58,28 @@ pub fn run(args: &Args) -> CliResult {
         ..EvalConfig::default()
     };
     let (holds, threads) = (&eval.intention_holds, eval.threads);
-    let (folds, timing) = if eval.int8 {
-        let predictor = predictor.as_deref().map(|p| Box::new(p.quantize()));
-        let classifier = classifier.as_deref().map(|c| Box::new(c.quantize()));
-        let timing = classifier.as_deref().map(|c| intention_timing(&trials, c, holds, threads)).transpose()?;
-        (
-            evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?,
-            timing,
-        )
-    } else {
-        let timing = classifier.as_deref().map(|c| intention_timing(&trials, c, holds, threads)).transpose()?;
-        (
-            evaluate(&trials, Models { predictor: predictor.as_deref(), classifier: classifier.as_deref() }, &cfg)?,
-            timing,
-        )
+    let timing = classifier.map(|c| intention_timing(trials, c, holds, threads)).transpose()?;
+    let folds = evaluate(trials, Models { predictor, classifier }, &cfg)?;
+    let storage = match E::STORAGE {
+        Storage::F32 => "f32",
+        Storage::Int8 => "int8",
     };
-    let storage = if eval.int8 { "int8" } else { "f32" };
     let mut info = serde_json::Map::new();
-    if let (Some(path), Some(p)) = (&eval.weights, &predictor) {
+    if let (Some(path), Some(p)) = (&eval.weights, predictor) {
         let frames = p.horizon.frames();
         info.insert(
             "predictor".into(),
             model_info(path, predictor_kind(p), (p.parameters(), p.backbone.depth), storage, frames),
         );
     }
-    if let (Some(path), Some(c)) = (&eval.classifier, &classifier) {
+    if let (Some(path), Some(c)) = (&eval.classifier, classifier) {
         info.insert(
             "classifier".into(),
             model_info(path, "classifier", (c.parameters(), c.backbone.depth), storage, FRAMES_OUT),
         );
     }
     let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: eval.hand };
-    let mut table = report::markdown(&folds, predictor.as_ref().map(|p| p.horizon));
+    let mut table = report::markdown(&folds, predictor.map(|p| p.horizon));
     if let Some(timing) = &timing {
         table.push_str(&timing_markdown(timing));
     }

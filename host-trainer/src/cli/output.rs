@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use intentmotion_core::PredictorWeights;
+use intentmotion_core::{Element, PredictorWeights};
 
 use super::CliResult;
 
@@ -38,6 +38,6 @@ pub fn model_info(
 }
 
 /// The kind of a predictor as reports and messages name it.
-pub fn predictor_kind(p: &PredictorWeights<f32>) -> &'static str {
+pub fn predictor_kind<E: Element>(p: &PredictorWeights<E>) -> &'static str {
     if p.conditioned { "IntentMotion predictor" } else { "siMLPe predictor" }
 }
