@@ -14,7 +14,7 @@
 //! `i8` per DCT row (its "row codes", 100 B per layer):
 //! - its row 0, which multiplies the DC coefficient of absolute positions (the largest activation
 //!   by far), keeps 8 more bits: `W[0][o] ≈ (q[0][o] + fine[o] / 256) · scale[o]`;
-//! - each motion row `i ≥ 1` has a power-of-two gain `2^shift[i]` (0 ≤ shift ≤ [`MAX_ROW_SHIFT`])
+//! - each motion row `i ≥ 1` has a power-of-two gain `2^shift[i]` (0 ≤ shift ≤ [`MAX_ROW_SHIFT`] = 2)
 //!   applied before the per-channel quantization, so rows of small weights get finer steps:
 //!   `W[i][o] ≈ q[i][o] · scale[o] · 2^-shift[i]`. The integer kernel folds `2^-shift[i]` into
 //!   the activations exactly (see [`crate::qmatmul`]).
@@ -160,8 +160,9 @@ pub struct Int8Temporal<'a> {
     pub row_shift: &'a [i8; FRAMES_IN],
 }
 
-/// The largest row shift (a gain of 2^4 = 16); a weight file with a larger one is refused.
-pub const MAX_ROW_SHIFT: i8 = 4;
+/// The largest row shift (a gain of 4); a weight file with a larger one is refused. The integer
+/// kernel relies on it: `q · 2^MAX_ROW_SHIFT` must stay an i16 (see [`crate::qmatmul`]).
+pub const MAX_ROW_SHIFT: i8 = 2;
 
 /// The f32 whose upper 16 bits are `bits` (a bf16 value, exactly).
 #[inline(always)]

@@ -817,7 +817,7 @@ mod tests {
         let temporal = FRAMES_IN * FRAMES_IN + 2 * FRAMES_IN;
         let start = HEADER_LEN + fc_in + 4 * INTENTIONS * FEATURES + temporal + FRAMES_IN;
         let shifts: Vec<i8> = good[start..start + FRAMES_IN].iter().map(|&b| b as i8).collect();
-        assert_eq!(shifts, (0..FRAMES_IN).map(|i| (i % 5) as i8).collect::<Vec<_>>());
+        assert_eq!(shifts, (0..FRAMES_IN).map(|i| (i % (MAX_ROW_SHIFT as usize + 1)) as i8).collect::<Vec<_>>());
         for (i, value) in [(0usize, -1i8), (7, MAX_ROW_SHIFT + 1), (49, i8::MAX), (12, i8::MIN)] {
             let mut bad = good.clone();
             bad[start + i] = value as u8;

@@ -10,19 +10,19 @@
 //! few bits and cost a siMLPe model +45 % body error; so its term is one f32 multiply-add per
 //! output, and the integer sum covers the 49 motion coefficients.
 //!
-//! **The row shifts fold into the activations.** Motion row `i`'s weights were quantized after a
-//! gain of `2^e[i]` (`e = row_shift`, see [`crate::quantize`]): `W[i][o] ≈ q[i][o] · s[o] · 2^-e[i]`.
-//! So the kernel multiplies activation `i` by `2^-e[i]` (exact) before rounding it, and the integer
-//! sum needs no change. Every scale, in order:
+//! **The row shifts fold into the widened weights.** Motion row `i`'s weights were quantized
+//! after a gain of `2^e[i]` (`e = row_shift`, see [`crate::quantize`]): `W[i][o] ≈ q[i][o] · s[o] ·
+//! 2^-e[i]`. With `E = max_i e[i]` (≤ [`MAX_ROW_SHIFT`] = 2), `q[i][o] · 2^(E − e[i])` is still an
+//! i16 (|·| ≤ 508), so the widened weights carry the shifts and the sum's `2^-E` joins the row's
+//! `2^-k`: the activations and the tile are those of a layer without shifts. Every scale, in order:
 //!
 //! ```text
-//! 1. activations, per row f:  y[f][i] = x[f][i] · 2^-e[i]   (exact), i ≥ 1
-//!                             k[f] = 14 − ⌊log2 max_{i≥1} |y[f][i]|⌋, clamped to ±K_LIMIT, so max |y|·2^k ∈ [2^14, 2^15)
-//!                             a[f][i] = round_half_even(y[f][i] · 2^k[f]), saturated to i16   (exact power-of-two scale)
-//! 2. weights, per layer:      w[o][i] = q[i][o] widened to i16, output-major, i ≥ 1;
+//! 1. activations, per row f:  k[f] = 14 − ⌊log2 max_{i≥1} |x[f][i]|⌋, clamped to ±K_LIMIT, so max |x|·2^k ∈ [2^14, 2^15)
+//!                             a[f][i] = round_half_even(x[f][i] · 2^k[f]), saturated to i16, i ≥ 1   (exact power-of-two scale)
+//! 2. weights, per layer:      w[o][i] = q[i][o] · 2^(E − e[i]) as i16, output-major, i ≥ 1;  E = max_{i≥1} e[i]
 //!                             dc[o] = (256 · q[0][o] + fine[o]) · (s[o] · 2^-8)   (exact in f32)
-//! 3. products:                acc[f][o] = Σ_{i≥1} a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 49 · 32768 · 128 < 2^31)
-//! 4. back to f32:             out[f][o] = (f32(acc[f][o]) · s[o]) · 2^-k[f] + x[f][0] · dc[o]
+//! 3. products:                acc[f][o] = Σ_{i≥1} a[f][i] · w[o][i]   (i32, exact: |acc| ≤ 49 · 32768 · 508 < 2^30)
+//! 4. back to f32:             out[f][o] = (f32(acc[f][o]) · s[o]) · 2^-(k[f] + E) + x[f][0] · dc[o]
 //! ```
 //!
 //! **Layout, chosen for the Cortex-M4's DSP multiplies.** Activations and weights are packed in
@@ -91,47 +91,47 @@ fn dual_mac(acc: i32, x: u32, w: u32) -> i32 {
     acc.wrapping_add(lo).wrapping_add(hi)
 }
 
-/// Step 1 for one row: writes the packed i16 activations of the motion coefficients
-/// `x[1..50] · gain[1..50]` (`gain[i] = 2^-e[i]`) and returns their exponent `k`.
+/// Step 1 for one row: writes the packed i16 activations of the motion coefficients `x[1..50]`
+/// and returns their exponent `k`.
 #[inline(always)]
-fn quantize_row(x: &[f32; FRAMES_IN], gain: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
-    let mut y = *x;
-    for (v, g) in y.iter_mut().zip(gain) {
-        *v *= g;
-    }
-    // The largest |y| as bits: shifted left by one, a float's bit pattern loses its sign and
+fn quantize_row(x: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
+    // The largest |x| as bits: shifted left by one, a float's bit pattern loses its sign and
     // orders like its magnitude.
-    let max_bits = y.iter().skip(1).fold(0u32, |max, v| max.max(v.to_bits() << 1));
+    let max_bits = x.iter().skip(1).fold(0u32, |max, v| max.max(v.to_bits() << 1));
     let exponent = ((max_bits >> 24) as i32).wrapping_sub(127);
     let k = 14i32.wrapping_sub(exponent).clamp(-K_LIMIT, K_LIMIT);
     let scale = pow2(k);
     for (p, word) in out.iter_mut().enumerate() {
-        *word = pack(to_i16(motion(&y, p, 0) * scale), to_i16(motion(&y, p, 1) * scale));
+        *word = pack(to_i16(motion(x, p, 0) * scale), to_i16(motion(x, p, 1) * scale));
     }
     k
 }
 
-/// The activation gains of a layer's rows, `gain[i] = 2^-e[i]` (exact; `e` is clamped to
-/// `0..=MAX_ROW_SHIFT`, which the weight file guarantees already).
+/// Step 2: the layer's motion-coefficient weights with their row shifts, widened to i16 pairs,
+/// output-major (word `[o][p]` holds `w[o][2p + 1]` and `w[o][2p + 2]`), the DC row in f32, and
+/// `E`, the largest row shift.
 #[inline(always)]
-fn row_gains(m: Int8Temporal<'_>) -> [f32; FRAMES_IN] {
-    m.row_shift.map(|e| pow2(i32::from(e.clamp(0, MAX_ROW_SHIFT)).wrapping_neg()))
-}
-
-/// Step 2: the layer's motion-coefficient weights widened to i16 pairs, output-major (word
-/// `[o][p]` holds `q[2p + 1][o]` and `q[2p + 2][o]`), and the DC row in f32.
-#[inline(always)]
-fn pack_weights(m: Int8Temporal<'_>) -> ([[u32; PAIRS]; FRAMES_IN], [f32; FRAMES_IN]) {
+fn pack_weights(m: Int8Temporal<'_>) -> ([[u32; PAIRS]; FRAMES_IN], [f32; FRAMES_IN], i32) {
+    let shifts = m.row_shift.map(|e| e.clamp(0, MAX_ROW_SHIFT));
+    let most = shifts.iter().skip(1).fold(0, |most, &e| most.max(e));
+    // `q[i][o] << (E − e[i])` for every output of row `i` (|q| ≤ 128, E − e ≤ 2: an i16); a
+    // missing row (the padding) is zero
+    let row = |i: usize| {
+        let lift = most.wrapping_sub(shifts.get(i).copied().unwrap_or(0));
+        move |o: usize| i16::from(m.weight.get(i).and_then(|r| r.get(o)).copied().unwrap_or(0)) << lift
+    };
     let mut words = [[0u32; PAIRS]; FRAMES_IN];
-    for (o, column) in words.iter_mut().enumerate() {
-        let q = |i: usize| m.weight.get(i).and_then(|row| row.get(o)).copied().unwrap_or(0);
-        for (p, word) in column.iter_mut().enumerate() {
-            let i = p.wrapping_mul(2).wrapping_add(1);
-            *word = pack(i16::from(q(i)), i16::from(q(i.wrapping_add(1))));
+    for p in 0..PAIRS {
+        let i = p.wrapping_mul(2).wrapping_add(1);
+        let (lo, hi) = (row(i), row(i.wrapping_add(1)));
+        for (o, column) in words.iter_mut().enumerate() {
+            if let Some(word) = column.get_mut(p) {
+                *word = pack(lo(o), hi(o));
+            }
         }
     }
     let dc = core::array::from_fn(|o| dc_weight(m, o));
-    (words, dc)
+    (words, dc, i32::from(most))
 }
 
 /// The DC row's weight for output `o` in f32: `(256 · q[0][o] + fine[o]) · (s[o] · 2^-8)`, exact.
@@ -158,12 +158,11 @@ fn products<const R: usize, const TR: usize, const TC: usize>(
     out: &mut [[f32; FRAMES_IN]; R],
 ) {
     const { assert!(R.is_multiple_of(TR)) };
-    let (weights, dc) = pack_weights(m);
-    let gain = row_gains(m);
+    let (weights, dc, most) = pack_weights(m);
     let mut rows = [[0u32; PAIRS]; R];
     let mut back = [0.0f32; R];
     for ((packed, back), x) in rows.iter_mut().zip(back.iter_mut()).zip(a) {
-        *back = pow2(quantize_row(x, &gain, packed).wrapping_neg());
+        *back = pow2(quantize_row(x, packed).wrapping_add(most).wrapping_neg());
     }
     let (row_tiles, _) = rows.as_chunks::<TR>();
     let (back_tiles, _) = back.as_chunks::<TR>();
@@ -240,10 +239,11 @@ fn pair<const TR: usize, const TC: usize, const P: usize>(
 /// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal()`] must equal
 /// bit for bit (tests).
 pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
-    let gain = row_gains(m);
+    let e = |i: usize| i32::from(m.row_shift.get(i).map_or(0, |&e| e.clamp(0, MAX_ROW_SHIFT)));
+    let most = (1..FRAMES_IN).map(e).max().unwrap_or(0);
     for (x, out_row) in a.iter().zip(out.iter_mut()) {
         let mut packed = [0u32; PAIRS];
-        let k = quantize_row(x, &gain, &mut packed);
+        let k = quantize_row(x, &mut packed);
         // values[i] for the motion coefficients i = 1..50
         let values: [i32; FRAMES_IN] = core::array::from_fn(|i| {
             let word = packed.get(i.wrapping_sub(1) / 2).copied().unwrap_or(0);
@@ -260,11 +260,13 @@ pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R],
             let q = |i: usize| i32::from(m.weight.get(i).and_then(|row| row.get(o)).copied().unwrap_or(0));
             let mut acc = 0i32;
             for (i, &v) in values.iter().enumerate().skip(1) {
-                acc = acc.wrapping_add(v.wrapping_mul(q(i)));
+                // q · 2^(E − e[i]): the row's weight in units of s · 2^-E
+                acc = acc.wrapping_add(v.wrapping_mul(q(i).wrapping_mul(1 << most.wrapping_sub(e(i)))));
             }
             let scale = bf16_to_f32(m.scales.get(o).copied().unwrap_or(0));
             let dc = dc_weight(m, o);
-            *value = (acc as f32 * scale) * pow2(k.wrapping_neg()) + x.first().copied().unwrap_or(0.0) * dc;
+            let back = pow2(k.wrapping_add(most).wrapping_neg());
+            *value = (acc as f32 * scale) * back + x.first().copied().unwrap_or(0.0) * dc;
         }
     }
 }
@@ -328,7 +330,7 @@ mod tests {
 
     /// The result is within the quantization error of the f32 product with the dequantized
     /// weights (the DC row refined, row `i` divided by `2^shift[i]`): the DC term is exact f32,
-    /// the motion coefficients keep 15 bits of each row's largest shifted motion coefficient.
+    /// the motion coefficients keep 15 bits of each row's largest motion coefficient.
     #[test]
     fn matches_the_dequantized_f32_product() {
         let (weight, scales, fine, shift) = layer(3);
@@ -346,7 +348,7 @@ mod tests {
         temporal(m, &a, &mut got);
         let gain = |i: usize| 0.5f64.powi(i32::from(shift[i]));
         for f in 0..27 {
-            let row_max = (1..50).map(|i| f64::from(a[f][i]).abs() * gain(i)).fold(0.0, f64::max);
+            let row_max = (1..50).map(|i| f64::from(a[f][i]).abs()).fold(0.0, f64::max);
             for o in 0..50 {
                 let scale = f64::from(bf16_to_f32(scales[o]));
                 let mut exact = f64::from(a[f][0]) * (f64::from(weight[0][o]) + f64::from(fine[o]) / 256.0) * scale;
@@ -356,7 +358,7 @@ mod tests {
                     exact += f64::from(a[f][i]) * gain(i) * w;
                     bound += w.abs();
                 }
-                // half a step of 2^-k per shifted motion coefficient, k from the row's largest one
+                // half a step of 2^-k per (shifted) motion coefficient, k from the row's largest one
                 let step = row_max / 16_384.0;
                 let tolerance = bound * step / 2.0 + exact.abs() * 1e-6 + 1e-30;
                 assert!((f64::from(got[f][o]) - exact).abs() <= tolerance, "{f},{o}: {} vs {exact}", got[f][o]);

@@ -11,7 +11,7 @@
 //! the gap, measured).
 //!
 //! **Row shifts.** Before the per-channel quantization, each motion row `i ≥ 1` of a temporal
-//! layer is multiplied by `2^e[i]` ([`row_shifts`]: the largest `e ≤ ROW_SHIFT_USED` that keeps
+//! layer is multiplied by `2^e[i]` ([`row_shifts`]: the largest `e ≤ MAX_ROW_SHIFT` that keeps
 //! the row's largest weight at or below the layer's), so rows of small weights get up to 4×
 //! finer steps; the channel scales follow the shifted rows. The integer kernel divides activation
 //! `i` by `2^e[i]` exactly (see [`crate::qmatmul`]), so the product is unchanged but for rounding.
@@ -30,16 +30,12 @@
 //! all 48 temporal layers with row shifts (+0.53 % / +0.01 %). Biases, LayerNorm gains/offsets
 //! and the intention embedding: 11 KB, and quantizing them would buy nothing the flash needs.
 
-use crate::element::bf16_to_f32;
+use crate::element::{MAX_ROW_SHIFT, bf16_to_f32};
 use crate::linear::{Linear, Matrix};
 use crate::weights::{Backbone, Block, ClassifierWeights, Head, PredictorWeights};
 
 /// Largest magnitude of a quantized weight.
 pub const Q_MAX: f32 = 127.0;
-
-/// The largest row shift [`row_shifts`] chooses (a gain of 4; the format allows up to
-/// [`crate::element::MAX_ROW_SHIFT`]).
-pub const ROW_SHIFT_USED: i8 = 2;
 
 /// The smallest bf16 (as bits) that is ≥ `x`, for finite `x ≥ 0`.
 pub fn bf16_at_least(x: f32) -> u16 {
@@ -81,7 +77,7 @@ pub fn dc_refinement<const N: usize>(w: &Matrix<f32, N, N>, q: &Matrix<i8, N, N>
 }
 
 /// A temporal layer's row shifts: `e[0] = 0` (the DC row is refined instead), and for each
-/// motion row `i ≥ 1` the largest `e ≤ ROW_SHIFT_USED` with `max_o |W[i][o]| · 2^e ≤ max |W|`
+/// motion row `i ≥ 1` the largest `e ≤ MAX_ROW_SHIFT` with `max_o |W[i][o]| · 2^e ≤ max |W|`
 /// (0 for an all-zero row).
 pub fn row_shifts<const N: usize>(w: &Matrix<f32, N, N>) -> [i8; N] {
     let row_max = |row: &[f32; N]| row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
@@ -90,7 +86,7 @@ pub fn row_shifts<const N: usize>(w: &Matrix<f32, N, N>) -> [i8; N] {
     for (shift, row) in shifts.iter_mut().zip(&w.weight).skip(1) {
         let max = row_max(row);
         if max > 0.0 {
-            *shift = (0..=ROW_SHIFT_USED).rev().find(|&e| max * f32::from(1u8 << e) <= layer_max).unwrap_or(0);
+            *shift = (0..=MAX_ROW_SHIFT).rev().find(|&e| max * f32::from(1u8 << e) <= layer_max).unwrap_or(0);
         }
     }
     shifts
@@ -238,7 +234,7 @@ mod tests {
             })
         });
         let m = Matrix::<f32, 5, 5> { weight: w, scales: () };
-        assert_eq!(row_shifts(&m), [0, 0, 1, ROW_SHIFT_USED, 0]);
+        assert_eq!(row_shifts(&m), [0, 0, 1, MAX_ROW_SHIFT, 0]);
         // The shifted row's error shrinks by its gain, the row that sets the maximum keeps its own.
         let plain = dequantized(&m.quantize());
         let shifts = row_shifts(&m);
