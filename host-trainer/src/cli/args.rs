@@ -87,7 +87,8 @@ pub enum Format {
     Iri,
 }
 
-/// The training recipe; the defaults are the paper's.
+/// The training recipe: `--recipe` sets the defaults (the best measured one unless `--recipe
+/// paper` or `simlpe`), every other flag overrides its own setting.
 #[derive(Args, Clone, Debug)]
 pub struct RecipeArgs {
     /// Train the intention classifier (L_re + L_v + cross-entropy).
@@ -103,8 +104,11 @@ pub struct RecipeArgs {
     /// depth of the --init file.
     #[arg(long, default_value_t = intentmotion_core::BLOCKS, value_parser = parse_blocks, conflicts_with = "init")]
     pub blocks: usize,
-    /// Predictor recipe: `full` (embedding + all losses) or `simlpe` (no embedding, L_re + L_v).
-    #[arg(long, value_enum, default_value_t = Recipe::Full)]
+    /// Predictor recipe: `intentmotion` (embedding + all losses + a warm-up over 5 % of the
+    /// iterations, the best measured by cross-validation), `paper` (the same exactly as the paper
+    /// trains it: no warm-up; `full` is its former name) or `simlpe` (the paper's siMLPe: no
+    /// embedding, L_re + L_v, no warm-up).
+    #[arg(long, value_enum, default_value_t = Recipe::IntentMotion)]
     pub recipe: Recipe,
     /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c.
     #[arg(long, value_delimiter = ',')]
@@ -133,9 +137,10 @@ pub struct RecipeArgs {
     /// Final learning rate.
     #[arg(long, default_value_t = 1e-5)]
     pub lr_min: f64,
-    /// Linear learning-rate warm-up over this many iterations (0: none, the paper's recipe).
-    #[arg(long, default_value_t = 0)]
-    pub warmup: usize,
+    /// Linear learning-rate warm-up over this many iterations (0: none, the paper's). Default: the
+    /// recipe's (`--iters` / 20 for `intentmotion`, 0 for `paper`, `simlpe` and the classifier).
+    #[arg(long)]
+    pub warmup: Option<usize>,
     /// Adam L2 weight decay.
     #[arg(long, default_value_t = 1e-4)]
     pub weight_decay: f32,
@@ -162,10 +167,32 @@ pub struct RecipeArgs {
 /// `--recipe`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Recipe {
-    /// IntentMotion: intention embedding, L_re + L_v + L_rer + L_vr + L_c.
-    Full,
-    /// siMLPe: no embedding, L_re + L_v.
+    /// IntentMotion (intention embedding, L_re + L_v + L_rer + L_vr + L_c) with a learning-rate
+    /// warm-up over 5 % of the iterations (250 of 5000): the best measured by cross-validation
+    /// (folds 0–7, validated on 8).
+    #[value(name = "intentmotion")]
+    IntentMotion,
+    /// IntentMotion as the paper trains it (no warm-up).
+    #[value(alias = "full")]
+    Paper,
+    /// siMLPe as the paper trains it: no embedding, L_re + L_v, no warm-up.
     Simlpe,
+}
+
+impl Recipe {
+    /// The recipe's learning-rate warm-up for a predictor of `iters` iterations: 5 % of them for
+    /// `intentmotion` (250 of the paper's 5000), none for the paper's recipes.
+    pub const fn warmup(self, iters: usize) -> usize {
+        match self {
+            Self::IntentMotion => iters / 20,
+            Self::Paper | Self::Simlpe => 0,
+        }
+    }
+
+    /// Whether the recipe's predictor has the intention embedding and IntentMotion's losses.
+    pub const fn intentmotion(self) -> bool {
+        !matches!(self, Self::Simlpe)
+    }
 }
 
 /// One of `--losses`.
@@ -223,10 +250,8 @@ impl RecipeArgs {
     /// The library's training configuration of these arguments (horizon: `--horizon`, else 10;
     /// see [`RecipeArgs::predictor_horizon`] for fine-tuning).
     pub fn config(&self) -> TrainConfig {
-        let mut losses = match (self.classifier, self.recipe) {
-            (false, Recipe::Full) => LossConfig::FULL,
-            _ => LossConfig::SIMLPE,
-        };
+        let mut losses =
+            if !self.classifier && self.recipe.intentmotion() { LossConfig::FULL } else { LossConfig::SIMLPE };
         if let Some(terms) = &self.losses {
             losses = LossConfig {
                 re: terms.contains(&LossTerm::Re),
@@ -243,7 +268,9 @@ impl RecipeArgs {
             batch: self.batch,
             lr_max: self.lr,
             lr_min: self.lr_min,
-            warmup: self.warmup,
+            // the classifier's warm-up stays the paper's: it did not change its cross-validated
+            // macro-F1 (0.810 against 0.807, README)
+            warmup: self.warmup.unwrap_or(if self.classifier { 0 } else { self.recipe.warmup(self.iters) }),
             weight_decay: self.weight_decay,
             seed: self.seed,
             reverse_p: self.reverse,
@@ -285,6 +312,47 @@ impl RecipeArgs {
 
     /// Whether the predictor has an intention embedding (`--embedding`, else the recipe's).
     pub fn conditioned(&self) -> bool {
-        self.embedding.unwrap_or(self.recipe == Recipe::Full)
+        self.embedding.unwrap_or(self.recipe.intentmotion())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        recipe: RecipeArgs,
+    }
+
+    fn recipe(flags: &[&str]) -> RecipeArgs {
+        Cli::parse_from(std::iter::once("train").chain(flags.iter().copied())).recipe
+    }
+
+    /// No flag: IntentMotion with the warm-up; `--recipe paper` (or its old name `full`): the
+    /// paper's exactly; `simlpe`: no embedding, L_re + L_v; each flag overrides its own setting.
+    #[test]
+    fn the_default_is_the_measured_best_and_paper_is_one_flag_away() {
+        let default = recipe(&[]);
+        let cfg = default.config();
+        assert_eq!((cfg.warmup, cfg.losses, default.conditioned()), (250, LossConfig::FULL, true));
+        for name in ["paper", "full"] {
+            let paper = recipe(&["--recipe", name]);
+            let cfg = paper.config();
+            assert_eq!((cfg.warmup, cfg.losses, paper.conditioned()), (0, LossConfig::FULL, true), "{name}");
+        }
+        let simlpe = recipe(&["--recipe", "simlpe"]);
+        let cfg = simlpe.config();
+        assert_eq!((cfg.warmup, cfg.losses, simlpe.conditioned()), (0, LossConfig::SIMLPE, false));
+        // the warm-up is 5 % of the iterations, and its own flag overrides it
+        assert_eq!(recipe(&["--iters", "600"]).config().warmup, 30);
+        assert_eq!(recipe(&["--warmup", "7"]).config().warmup, 7);
+        assert_eq!(recipe(&["--recipe", "paper", "--warmup", "250"]).config().warmup, 250);
+        // the classifier keeps the paper's schedule unless asked
+        assert_eq!(recipe(&["--classifier"]).config().warmup, 0);
+        assert_eq!(recipe(&["--classifier", "--warmup", "100"]).config().warmup, 100);
     }
 }
