@@ -16,8 +16,8 @@
 //!   by far), keeps 8 more bits: `W[0][o] ≈ (q[0][o] + fine[o] / 256) · scale[o]`;
 //! - each motion row `i ≥ 1` has a power-of-two gain `2^shift[i]` (0 ≤ shift ≤ [`MAX_ROW_SHIFT`] = 2)
 //!   applied before the per-channel quantization, so rows of small weights get finer steps:
-//!   `W[i][o] ≈ q[i][o] · scale[o] · 2^-shift[i]`. The integer kernel folds `2^-shift[i]` into
-//!   the activations exactly (see [`crate::qmatmul`]).
+//!   `W[i][o] ≈ q[i][o] · scale[o] · 2^-shift[i]`. The integer kernel folds the shifts into the
+//!   weights it widens to i16, exactly (see [`crate::qmatmul`]).
 //!
 //! Scales are stored as bf16 (the upper 16 bits of an f32): the quantizer picks a scale that is
 //! exactly representable, so nothing is lost, and the 2-byte scales keep the int8 predictor's

@@ -112,8 +112,7 @@ fn quantize_row(x: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
 /// `E`, the largest row shift.
 #[inline(always)]
 fn pack_weights(m: Int8Temporal<'_>) -> ([[u32; PAIRS]; FRAMES_IN], [f32; FRAMES_IN], i32) {
-    let shifts = m.row_shift.map(|e| e.clamp(0, MAX_ROW_SHIFT));
-    let most = shifts.iter().skip(1).fold(0, |most, &e| most.max(e));
+    let (shifts, most) = row_shifts(m);
     // `q[i][o] << (E − e[i])` for every output of row `i` (|q| ≤ 128, E − e ≤ 2: an i16); a
     // missing row (the padding) is zero
     let row = |i: usize| {
@@ -132,6 +131,15 @@ fn pack_weights(m: Int8Temporal<'_>) -> ([[u32; PAIRS]; FRAMES_IN], [f32; FRAMES
     }
     let dc = core::array::from_fn(|o| dc_weight(m, o));
     (words, dc, i32::from(most))
+}
+
+/// The layer's row shifts, clamped to `0..=MAX_ROW_SHIFT` (which the weight file guarantees
+/// already), and `E`, the largest of the motion rows' (`shift[0]` is unused).
+#[inline(always)]
+fn row_shifts(m: Int8Temporal<'_>) -> ([i8; FRAMES_IN], i8) {
+    let shifts = m.row_shift.map(|e| e.clamp(0, MAX_ROW_SHIFT));
+    let most = shifts.iter().skip(1).fold(0, |most, &e| most.max(e));
+    (shifts, most)
 }
 
 /// The DC row's weight for output `o` in f32: `(256 · q[0][o] + fine[o]) · (s[o] · 2^-8)`, exact.
@@ -239,8 +247,9 @@ fn pair<const TR: usize, const TC: usize, const P: usize>(
 /// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal()`] must equal
 /// bit for bit (tests).
 pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
-    let e = |i: usize| i32::from(m.row_shift.get(i).map_or(0, |&e| e.clamp(0, MAX_ROW_SHIFT)));
-    let most = (1..FRAMES_IN).map(e).max().unwrap_or(0);
+    let (shifts, most) = row_shifts(m);
+    let e = |i: usize| i32::from(shifts.get(i).copied().unwrap_or(0));
+    let most = i32::from(most);
     for (x, out_row) in a.iter().zip(out.iter_mut()) {
         let mut packed = [0u32; PAIRS];
         let k = quantize_row(x, &mut packed);

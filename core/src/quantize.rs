@@ -13,8 +13,9 @@
 //! **Row shifts.** Before the per-channel quantization, each motion row `i ≥ 1` of a temporal
 //! layer is multiplied by `2^e[i]` ([`row_shifts`]: the largest `e ≤ MAX_ROW_SHIFT` that keeps
 //! the row's largest weight at or below the layer's), so rows of small weights get up to 4×
-//! finer steps; the channel scales follow the shifted rows. The integer kernel divides activation
-//! `i` by `2^e[i]` exactly (see [`crate::qmatmul`]), so the product is unchanged but for rounding.
+//! finer steps; the channel scales follow the shifted rows. The integer kernel undoes the gains
+//! exactly when it widens the weights (see [`crate::qmatmul`]), so the product is unchanged but
+//! for rounding.
 //! The steps of the rows that set a channel's maximum grow by at most 4×. Measured by rounding
 //! only the temporal layers in f32 ("fake quantization"), body / right-hand error over f32, every
 //! 3rd window:
@@ -93,10 +94,10 @@ pub fn row_shifts<const N: usize>(w: &Matrix<f32, N, N>) -> [i8; N] {
 }
 
 /// `W[i][o] · 2^e[i]`, the rows [`row_shifts`] chose multiplied by their gains (exact: powers of two).
-pub fn shifted<const N: usize>(w: &Matrix<f32, N, N>, shifts: &[i8; N]) -> Matrix<f32, N, N> {
+fn shifted<const N: usize>(w: &Matrix<f32, N, N>, shifts: &[i8; N]) -> Matrix<f32, N, N> {
     let mut out = w.clone();
     for (row, &e) in out.weight.iter_mut().zip(shifts) {
-        let gain = f32::from(1u8 << e.clamp(0, 7));
+        let gain = f32::from(1u8 << e.clamp(0, MAX_ROW_SHIFT));
         row.iter_mut().for_each(|v| *v *= gain);
     }
     out
