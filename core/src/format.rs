@@ -6,8 +6,9 @@
 //! ```text
 //! offset  size  field
 //!  0      4     magic "IMWF"
-//!  4      2     version (3), u16 LE; f32 files of versions 1 and 2 (the same layout) are still read,
-//!               int8 files of earlier versions (no DC refinement, no row shifts, int8 fc_in/fc_out) are not
+//!  4      2     version (4), u16 LE; files of version 3 (the same layout without the note) are still
+//!               read, f32 files of versions 1 and 2 too, int8 files of those (no DC refinement, no row
+//!               shifts, int8 fc_in/fc_out) are not
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48
@@ -15,9 +16,12 @@
 //!               intentions 2, head_hidden1 128, head_hidden2 64, rollout_frames 25
 //! 24      4     payload length in bytes, u32 LE
 //! 28      4     CRC-32 (IEEE) of the payload, u32 LE
-//! 32      …     payload: the tensors below, in this order, little-endian, no padding
+//! 32      …     payload: the note, then the tensors below, in this order, little-endian, no padding
 //! ```
-//! Payload: `fc_in` matrix, `fc_in` `bias[27]`; (predictor with intention) `embedding[2][27]`;
+//! The note (version 4) opens the payload: its length `N` (u16 LE, at most [`MAX_NOTE_LEN`]), then `N`
+//! bytes of UTF-8 text saying what produced the file (the trainer writes its recipe, data and seed;
+//! [`read_note`] reads it). The tables built from a file do not hold it.
+//! Tensors: `fc_in` matrix, `fc_in` `bias[27]`; (predictor with intention) `embedding[2][27]`;
 //! `blocks` × (temporal matrix, `alpha[27]`, `beta[27]`); `fc_out` matrix, `bias[27]`; (classifier)
 //! hidden1 matrix, `bias[128]`, hidden2 matrix, `bias[64]`, logits matrix, `bias[2]`.
 //! A matrix `IN → OUT` is `[IN][OUT]` elements (input-major, see [`crate::Matrix`]); fc_in and
@@ -41,9 +45,13 @@ use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, Predicto
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 3;
-/// The earlier versions, still read for f32 files (their layout did not change).
+pub const VERSION: u16 = 4;
+/// The version before the note: the same tensors, still read in either storage.
+pub const VERSION_WITHOUT_NOTE: u16 = 3;
+/// The earlier versions, still read for f32 files (their tensors' layout did not change).
 pub const VERSIONS_F32_ONLY: [u16; 2] = [1, 2];
+/// The longest note a file may carry, in bytes.
+pub const MAX_NOTE_LEN: usize = 2048;
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 32;
 /// The dims every file must carry, in header order.
@@ -73,6 +81,8 @@ pub enum ModelKind {
 /// A parsed and checked header.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Header {
+    /// The format version (see [`VERSION`]).
+    pub version: u16,
     /// What the file holds.
     pub kind: ModelKind,
     /// How its weights are stored.
@@ -81,7 +91,9 @@ pub struct Header {
     pub horizon: Horizon,
     /// The backbone's depth (`blocks`: 1 to [`BLOCKS`]).
     pub depth: usize,
-    /// Payload bytes.
+    /// Bytes of the note (0 for files older than version 4).
+    pub note_len: usize,
+    /// Payload bytes (the note's and the tensors').
     pub payload_len: u32,
     /// CRC-32 of the payload.
     pub checksum: u32,
@@ -172,6 +184,11 @@ pub enum FormatError {
         /// Byte offset of the shift in the file.
         offset: usize,
     },
+    /// The note is longer than [`MAX_NOTE_LEN`] or than the payload, or is not UTF-8.
+    BadNote {
+        /// The note's length in its length field.
+        len: u16,
+    },
 }
 
 impl fmt::Display for FormatError {
@@ -208,6 +225,10 @@ impl fmt::Display for FormatError {
             Self::BadRowShift { offset } => {
                 write!(f, "row shift at byte {offset} is outside 0..={MAX_ROW_SHIFT}")
             }
+            Self::BadNote { len } => write!(
+                f,
+                "the note ({len} bytes) is longer than the payload or {MAX_NOTE_LEN} bytes, or is not UTF-8 text"
+            ),
         }
     }
 }
@@ -218,7 +239,7 @@ impl core::error::Error for FormatError {}
 ///
 /// # Errors
 /// Any [`FormatError`] but `WrongKind`, `WrongStorage`, `Truncated`, `TrailingBytes`, `NonFinite`,
-/// `BadRowShift`.
+/// `BadRowShift` (`BadNote` included: the note is checked here).
 pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     let (head, payload) = bytes.split_at_checked(HEADER_LEN).ok_or(FormatError::TooShort { len: bytes.len() })?;
     let u16_at = |i: usize| head.get(i..).and_then(<[u8]>::first_chunk).map_or(0, |b| u16::from_le_bytes(*b));
@@ -228,7 +249,8 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     }
     let version = u16_at(4);
     let storage_byte = head.get(7).copied().unwrap_or(u8::MAX);
-    if version != VERSION && !(VERSIONS_F32_ONLY.contains(&version) && storage_byte == Storage::F32 as u8) {
+    let f32_only = VERSIONS_F32_ONLY.contains(&version) && storage_byte == Storage::F32 as u8;
+    if version != VERSION && version != VERSION_WITHOUT_NOTE && !f32_only {
         return Err(FormatError::UnsupportedVersion { found: version });
     }
     let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
@@ -269,7 +291,37 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     if computed != checksum {
         return Err(FormatError::ChecksumMismatch { expected: checksum, computed });
     }
-    Ok(Header { kind, storage, horizon, depth, payload_len, checksum })
+    let note_len = if version == VERSION { note(payload)?.len() } else { 0 };
+    Ok(Header { version, kind, storage, horizon, depth, note_len, payload_len, checksum })
+}
+
+/// The note of a version-4 payload: its length field, then that many bytes of UTF-8.
+fn note(payload: &[u8]) -> Result<&str, FormatError> {
+    let len = payload.first_chunk().map_or(0, |b| u16::from_le_bytes(*b));
+    let text = payload.get(2..).and_then(|rest| rest.get(..usize::from(len)));
+    match text.map(core::str::from_utf8) {
+        Some(Ok(text)) if text.len() <= MAX_NOTE_LEN => Ok(text),
+        _ => Err(FormatError::BadNote { len }),
+    }
+}
+
+impl Header {
+    /// The byte offset of the first tensor: after the header and, from version 4, the note.
+    pub fn tensors_start(&self) -> usize {
+        if self.version == VERSION { HEADER_LEN + 2 + self.note_len } else { HEADER_LEN }
+    }
+}
+
+/// What produced the weight file in `bytes` (its note; empty for files older than version 4).
+///
+/// # Errors
+/// As [`read_header`].
+pub fn read_note(bytes: &[u8]) -> Result<&str, FormatError> {
+    let header = read_header(bytes)?;
+    if header.version != VERSION {
+        return Ok("");
+    }
+    note(bytes.get(HEADER_LEN..).unwrap_or_default())
 }
 
 /// Fills `weights` from a predictor weight file (with or without intention embedding).
@@ -293,7 +345,7 @@ pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E
         weights.embedding = [[0.0; FEATURES]; INTENTIONS];
     }
     weights.backbone.set_depth(header.depth);
-    read_payload(bytes, |reader| weights.visit(reader))?;
+    read_payload(bytes, &header, |reader| weights.visit(reader))?;
     Ok(header)
 }
 
@@ -308,7 +360,7 @@ pub fn read_classifier<E: Element>(bytes: &[u8], weights: &mut ClassifierWeights
     }
     check_storage::<E>(header.storage)?;
     weights.backbone.set_depth(header.depth);
-    read_payload(bytes, |reader| weights.visit(reader))?;
+    read_payload(bytes, &header, |reader| weights.visit(reader))?;
     Ok(header)
 }
 
@@ -318,9 +370,10 @@ fn check_storage<E: Element>(found: Storage) -> Result<(), FormatError> {
 
 fn read_payload(
     bytes: &[u8],
+    header: &Header,
     visit: impl FnOnce(&mut PayloadReader<'_>) -> Result<(), FormatError>,
 ) -> Result<(), FormatError> {
-    let mut reader = PayloadReader { bytes, pos: HEADER_LEN };
+    let mut reader = PayloadReader { bytes, pos: header.tensors_start() };
     visit(&mut reader)?;
     match bytes.len().saturating_sub(reader.pos) {
         0 => Ok(()),
@@ -470,7 +523,9 @@ mod write {
     use std::boxed::Box;
     use std::vec::Vec;
 
-    use super::{DIMS, FormatError, HEADER_LEN, Horizon, MAGIC, ModelKind, TensorVisitor, VERSION, crc32};
+    use super::{
+        DIMS, FormatError, HEADER_LEN, Horizon, MAGIC, MAX_NOTE_LEN, ModelKind, TensorVisitor, VERSION, crc32,
+    };
     use crate::element::Element;
     use crate::weights::{ClassifierWeights, PredictorWeights};
 
@@ -519,27 +574,45 @@ mod write {
         out
     }
 
-    fn payload(visit: impl FnOnce(&mut PayloadWriter) -> Result<(), FormatError>) -> Vec<u8> {
-        let mut writer = PayloadWriter(Vec::new());
+    /// The payload: `note` (cut at a character boundary to [`MAX_NOTE_LEN`] bytes), then the
+    /// tensors `visit` writes.
+    fn payload(note: &str, visit: impl FnOnce(&mut PayloadWriter) -> Result<(), FormatError>) -> Vec<u8> {
+        let end = (0..=note.len().min(MAX_NOTE_LEN)).rev().find(|&i| note.is_char_boundary(i)).unwrap_or(0);
+        let note = &note.as_bytes()[..end];
+        let mut writer = PayloadWriter((note.len() as u16).to_le_bytes().to_vec());
+        writer.0.extend_from_slice(note);
         // PayloadWriter never fails.
         let _ = visit(&mut writer);
         writer.0
     }
 
     impl<E: Element> PredictorWeights<E> {
-        /// The weight file of this predictor.
+        /// The weight file of this predictor, without a note.
         pub fn to_weight_file(&self) -> Vec<u8> {
+            self.to_weight_file_with_note("")
+        }
+
+        /// The weight file of this predictor, with `note` saying what produced it (at most
+        /// [`MAX_NOTE_LEN`] bytes are kept).
+        pub fn to_weight_file_with_note(&self, note: &str) -> Vec<u8> {
             // The visitor walk takes `&mut`; the writer only reads, so it walks a copy.
             let mut copy = Box::new(self.clone());
-            file::<E>(self.kind(), self.horizon, self.backbone.depth, &payload(|w| copy.visit(w)))
+            file::<E>(self.kind(), self.horizon, self.backbone.depth, &payload(note, |w| copy.visit(w)))
         }
     }
 
     impl<E: Element> ClassifierWeights<E> {
-        /// The weight file of this classifier.
+        /// The weight file of this classifier, without a note.
         pub fn to_weight_file(&self) -> Vec<u8> {
+            self.to_weight_file_with_note("")
+        }
+
+        /// The weight file of this classifier, with `note` saying what produced it (at most
+        /// [`MAX_NOTE_LEN`] bytes are kept).
+        pub fn to_weight_file_with_note(&self, note: &str) -> Vec<u8> {
             let mut copy = Box::new(self.clone());
-            file::<E>(ModelKind::Classifier, Horizon::Rollout, self.backbone.depth, &payload(|w| copy.visit(w)))
+            let payload = payload(note, |w| copy.visit(w));
+            file::<E>(ModelKind::Classifier, Horizon::Rollout, self.backbone.depth, &payload)
         }
     }
 }
@@ -586,6 +659,18 @@ mod tests {
     fn classifier<E: Element>(weights: &mut ClassifierWeights<E>) -> Vec<u8> {
         weights.visit(&mut Fill(9)).unwrap();
         weights.to_weight_file()
+    }
+
+    /// Where the tensors of a file without a note start: after the note's length field.
+    const TENSORS: usize = HEADER_LEN + 2;
+
+    /// `file` (version 4, no note) as a file of the older `version`: no note length field.
+    fn without_note(file: &[u8], version: u16) -> Vec<u8> {
+        assert_eq!(&file[HEADER_LEN..TENSORS], &[0, 0]);
+        let mut old = [&file[..HEADER_LEN], &file[TENSORS..]].concat();
+        old[4..6].copy_from_slice(&version.to_le_bytes());
+        refresh(&mut old);
+        old
     }
 
     /// Rewrites the header's payload length and CRC to match what follows it.
@@ -639,7 +724,7 @@ mod tests {
     }
 
     #[test]
-    fn every_truncation_is_too_short_a_length_mismatch_or_truncated() {
+    fn every_truncation_is_too_short_a_length_mismatch_a_bad_note_or_truncated() {
         let mut f = Fixture::new();
         let full = f.file.clone();
         for len in 0..HEADER_LEN {
@@ -652,7 +737,10 @@ mod tests {
             f.rejects(&full[..HEADER_LEN + cut], FormatError::LengthMismatch { header: header_says, actual: cut });
             let mut fixed = full[..HEADER_LEN + cut].to_vec();
             refresh(&mut fixed);
-            f.rejects(&fixed, FormatError::Truncated);
+            // a payload of 0 or 1 bytes has no room for the note's length field
+            let error =
+                if cut < TENSORS - HEADER_LEN { FormatError::BadNote { len: 0 } } else { FormatError::Truncated };
+            f.rejects(&fixed, error);
         }
     }
 
@@ -672,11 +760,6 @@ mod tests {
                 let flipped = bad[byte];
                 let u16_at = |i: usize| u16::from_le_bytes([bad[i], bad[i + 1]]);
                 let u32_at = |i: usize| u32::from_le_bytes([bad[i], bad[i + 1], bad[i + 2], bad[i + 3]]);
-                // Version 1 or 2 (a flip of version 3's bit 0 or 1) is valid for an f32 file.
-                if (4..6).contains(&byte) && VERSIONS_F32_ONLY.contains(&u16_at(4)) {
-                    assert!(read_predictor(&bad, &mut *f.weights).is_ok());
-                    continue;
-                }
                 let error = match byte {
                     0..4 => FormatError::BadMagic,
                     4..6 => FormatError::UnsupportedVersion { found: u16_at(4) },
@@ -720,20 +803,26 @@ mod tests {
     #[test]
     fn wrong_version_kind_and_storage_are_named() {
         let mut f = Fixture::new();
-        let mut v4 = f.file.clone();
-        v4[4..6].copy_from_slice(&4u16.to_le_bytes());
-        f.rejects(&v4, FormatError::UnsupportedVersion { found: 4 });
-        // Versions 1 and 2 are still read for f32 files (same layout), never for int8 ones (no DC
-        // refinement, no row shifts).
-        for old in VERSIONS_F32_ONLY {
-            let mut f32_file = f.file.clone();
-            f32_file[4..6].copy_from_slice(&old.to_le_bytes());
-            assert!(read_predictor(&f32_file, &mut *f.weights).is_ok());
+        let mut v5 = f.file.clone();
+        v5[4..6].copy_from_slice(&5u16.to_le_bytes());
+        f.rejects(&v5, FormatError::UnsupportedVersion { found: 5 });
+        // Version 3 (no note) is still read in either storage; versions 1 and 2 for f32 files (the
+        // same tensors), never for int8 ones (no DC refinement, no row shifts).
+        let mut int8 = Box::new(PredictorWeights::<i8>::zeroed(true));
+        let int8_file = predictor(&mut *int8);
+        for old in VERSIONS_F32_ONLY.into_iter().chain([VERSION_WITHOUT_NOTE]) {
+            let f32_file = without_note(&f.file, old);
+            assert_eq!(read_predictor(&f32_file, &mut *f.weights).map(|h| h.tensors_start()), Ok(HEADER_LEN));
             assert!(*f.weights == *f.expected);
-            let mut int8_file = predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true)));
-            int8_file[4..6].copy_from_slice(&old.to_le_bytes());
+            assert_eq!(read_note(&f32_file), Ok(""));
+            let old_int8 = without_note(&int8_file, old);
             let mut q = Box::new(PredictorWeights::<i8>::zeroed(true));
-            assert_eq!(read_predictor(&int8_file, &mut *q), Err(FormatError::UnsupportedVersion { found: old }));
+            if old == VERSION_WITHOUT_NOTE {
+                assert!(read_predictor(&old_int8, &mut *q).is_ok());
+                assert!(*q == *int8);
+            } else {
+                assert_eq!(read_predictor(&old_int8, &mut *q), Err(FormatError::UnsupportedVersion { found: old }));
+            }
         }
 
         let classifier_file = classifier(&mut *Box::new(ClassifierWeights::<f32>::zeroed()));
@@ -769,9 +858,7 @@ mod tests {
         let mut f = Fixture::new();
         // The first f32, one in the middle, the last one.
         let last = f.file.len() - 4;
-        for (offset, value) in
-            [(HEADER_LEN, f32::NAN), (HEADER_LEN + 4 * 20_001, f32::INFINITY), (last, -f32::INFINITY)]
-        {
+        for (offset, value) in [(TENSORS, f32::NAN), (TENSORS + 4 * 20_001, f32::INFINITY), (last, -f32::INFINITY)] {
             let mut bad = f.file.clone();
             bad[offset..offset + 4].copy_from_slice(&value.to_le_bytes());
             refresh(&mut bad);
@@ -787,7 +874,7 @@ mod tests {
         // Block 0's temporal scales follow fc_in (f32 elements and bias), the embedding and the
         // temporal layer's 50 × 50 i8 elements.
         let fc_in = (FEATURES * FEATURES + FEATURES) * 4;
-        let offset = HEADER_LEN + fc_in + 4 * INTENTIONS * FEATURES + FRAMES_IN * FRAMES_IN + 2 * 5;
+        let offset = TENSORS + fc_in + 4 * INTENTIONS * FEATURES + FRAMES_IN * FRAMES_IN + 2 * 5;
         assert_eq!(u16::from_le_bytes([good[offset], good[offset + 1]]), 0x3C05);
         for bits in [0xBF80u16, 0x8001, 0x7F80, 0xFF80, 0x7FC0] {
             let mut bad = good.clone();
@@ -815,7 +902,7 @@ mod tests {
         // temporal matrix (elements, scales) and its DC refinement.
         let fc_in = (FEATURES * FEATURES + FEATURES) * 4;
         let temporal = FRAMES_IN * FRAMES_IN + 2 * FRAMES_IN;
-        let start = HEADER_LEN + fc_in + 4 * INTENTIONS * FEATURES + temporal + FRAMES_IN;
+        let start = TENSORS + fc_in + 4 * INTENTIONS * FEATURES + temporal + FRAMES_IN;
         let shifts: Vec<i8> = good[start..start + FRAMES_IN].iter().map(|&b| b as i8).collect();
         assert_eq!(shifts, (0..FRAMES_IN).map(|i| (i % (MAX_ROW_SHIFT as usize + 1)) as i8).collect::<Vec<_>>());
         for (i, value) in [(0usize, -1i8), (7, MAX_ROW_SHIFT + 1), (49, i8::MAX), (12, i8::MIN)] {
@@ -872,6 +959,43 @@ mod tests {
     }
 
     #[test]
+    fn a_note_round_trips_and_a_bad_one_is_named() {
+        let mut weights = Box::new(PredictorWeights::<f32>::zeroed(true));
+        weights.visit(&mut Fill(7)).unwrap();
+        let note = "recipe intentmotion; seed 888; données ✓";
+        let file = weights.to_weight_file_with_note(note);
+        assert_eq!(read_note(&file), Ok(note));
+        let header = read_header(&file).unwrap();
+        assert_eq!((header.note_len, header.tensors_start()), (note.len(), TENSORS + note.len()));
+        let mut back = Box::new(PredictorWeights::<f32>::zeroed(true));
+        read_predictor(&file, &mut *back).unwrap();
+        assert!(*back == *weights);
+        // The tensors are the same bytes as without a note.
+        assert_eq!(file[TENSORS + note.len()..], weights.to_weight_file()[TENSORS..]);
+        // A note too long is cut at a character boundary to MAX_NOTE_LEN bytes.
+        let long = "é".repeat(MAX_NOTE_LEN);
+        let cut = weights.to_weight_file_with_note(&long);
+        assert_eq!(read_note(&cut), Ok(&long[..MAX_NOTE_LEN]));
+        let odd = format!("x{long}");
+        assert_eq!(read_note(&weights.to_weight_file_with_note(&odd)).map(str::len), Ok(MAX_NOTE_LEN - 1));
+        // Not UTF-8, longer than the payload, longer than MAX_NOTE_LEN.
+        let mut bad = file.clone();
+        bad[TENSORS] = 0xFF;
+        refresh(&mut bad);
+        assert_eq!(read_note(&bad), Err(FormatError::BadNote { len: note.len() as u16 }));
+        assert_eq!(read_predictor(&bad, &mut *back), Err(FormatError::BadNote { len: note.len() as u16 }));
+        for len in [u16::MAX, MAX_NOTE_LEN as u16 + 1] {
+            let mut bad = weights.to_weight_file_with_note(&"a".repeat(MAX_NOTE_LEN));
+            bad[HEADER_LEN..TENSORS].copy_from_slice(&len.to_le_bytes());
+            refresh(&mut bad);
+            assert_eq!(read_header(&bad), Err(FormatError::BadNote { len }));
+        }
+        let mut empty = file[..HEADER_LEN + 1].to_vec();
+        refresh(&mut empty);
+        assert_eq!(read_header(&empty), Err(FormatError::BadNote { len: 0 }));
+    }
+
+    #[test]
     fn trailing_bytes_are_counted() {
         let mut f = Fixture::new();
         for count in [1, 3, 4, 1_000] {
@@ -908,6 +1032,7 @@ mod tests {
             (FormatError::WrongKind { wanted: "classifier", found: ModelKind::Predictor }, "classifier"),
             (FormatError::WrongStorage { wanted: Storage::Int8, found: Storage::F32 }, "Int8"),
             (FormatError::Truncated, "ends before"),
+            (FormatError::BadNote { len: 3000 }, "note (3000 bytes)"),
             (FormatError::TrailingBytes { count: 3 }, "3 bytes left"),
             (FormatError::NonFinite { offset: 40 }, "byte 40"),
         ];

@@ -24,7 +24,7 @@ use intentmotion_core::{ClassifierWeights, PredictorWeights, codegen};
 use intentmotion_fuzz::{Seeds, install_seeds, random_classifier, random_predictor};
 use libfuzzer_sys::fuzz_target;
 
-/// Valid files: predictor with/without intention and classifier, f32 and int8.
+/// Valid files: predictor with/without intention and classifier, f32 and int8 (two with a note).
 fn bases() -> &'static [Vec<u8>; 6] {
     static BASES: OnceLock<[Vec<u8>; 6]> = OnceLock::new();
     BASES.get_or_init(|| {
@@ -32,10 +32,10 @@ fn bases() -> &'static [Vec<u8>; 6] {
         let s = random_predictor(2, false);
         let c = random_classifier(3);
         [
-            p.to_weight_file(),
+            p.to_weight_file_with_note("fuzz base: predictor, seed 1"),
             s.to_weight_file(),
             c.to_weight_file(),
-            p.quantize().to_weight_file(),
+            p.quantize().to_weight_file_with_note("fuzz base: predictor, seed 1, int8"),
             s.quantize().to_weight_file(),
             c.quantize().to_weight_file(),
         ]
@@ -156,11 +156,12 @@ fn check(file: &[u8]) {
     let header = format::read_header(file);
     let mut w = weights().lock().unwrap_or_else(|e| e.into_inner());
     let Weights { pf, pq, cf, cq } = &mut *w;
+    let note = format::read_note(file).unwrap_or_default();
     let results = [
-        format::read_predictor(file, pf).map(|h| (h, pf.to_weight_file())),
-        format::read_predictor(file, pq).map(|h| (h, pq.to_weight_file())),
-        format::read_classifier(file, cf).map(|h| (h, cf.to_weight_file())),
-        format::read_classifier(file, cq).map(|h| (h, cq.to_weight_file())),
+        format::read_predictor(file, pf).map(|h| (h, pf.to_weight_file_with_note(note))),
+        format::read_predictor(file, pq).map(|h| (h, pq.to_weight_file_with_note(note))),
+        format::read_classifier(file, cf).map(|h| (h, cf.to_weight_file_with_note(note))),
+        format::read_classifier(file, cq).map(|h| (h, cq.to_weight_file_with_note(note))),
     ];
     let mut accepted = 0;
     for (i, result) in results.into_iter().enumerate() {
@@ -173,7 +174,10 @@ fn check(file: &[u8]) {
             [(Storage::F32, false), (Storage::Int8, false), (Storage::F32, true), (Storage::Int8, true)][i];
         assert_eq!(h.storage, want_storage);
         assert_eq!(h.kind == ModelKind::Classifier, classifier);
-        assert!(written == file, "read {i}: an accepted file does not write back to the same bytes");
+        // A file of an older version writes back as the current one: the same tensors.
+        let tensors = |f: &[u8]| format::read_header(f).map(|h| f[h.tensors_start()..].to_vec());
+        let same = if h.version == format::VERSION { written == file } else { tensors(&written) == tensors(file) };
+        assert!(same, "read {i}: an accepted file does not write back to the same bytes");
         build_rs_side(i, pf, pq, cf, cq);
     }
     if let Ok(Header { .. }) = header {

@@ -75,6 +75,8 @@ pub fn rows(pretrained: bool, hand: usize) -> Vec<Row> {
 pub struct RowResult {
     /// The recipe.
     pub row: Row,
+    /// The row's training settings (those of a row that is not trained, too).
+    pub config: TrainConfig,
     /// The weights evaluated.
     pub weights: Box<PredictorWeights<f32>>,
     /// The training history (empty for an untrained row).
@@ -150,18 +152,18 @@ pub fn runs(rows: &[Row], seeds: &[u64]) -> Vec<Run> {
 pub fn run_one(setup: &Setup<'_>, run: Run) -> Result<RowResult, AblationError> {
     let Setup { train, test, pretrained, cfg, stride, eval, quiet } = *setup;
     let Run { row, seed } = run;
+    let config = TrainConfig { losses: row.losses, seed, ..*cfg };
     let (weights, history) = match (row.train, pretrained) {
         (false, Some(p)) => (Box::new(p.clone()), History::default()),
         _ => {
-            let row_cfg = TrainConfig { losses: row.losses, seed, ..*cfg };
-            let t = train_predictor(train, stride, row.conditioned, pretrained, &row_cfg, BatchOrder::Seeded, quiet)
+            let t = train_predictor(train, stride, row.conditioned, pretrained, &config, BatchOrder::Seeded, quiet)
                 .map_err(|e| AblationError::Train(row.name, e))?;
             (t.weights, t.history)
         }
     };
     let models = Models { predictor: Some(&weights), classifier: None };
     let folds = evaluate(test, models, eval).map_err(|e| AblationError::Eval(row.name, e))?;
-    Ok(RowResult { row, weights, history, folds })
+    Ok(RowResult { row, config, weights, history, folds })
 }
 
 /// The stack of each run's thread.

@@ -10,6 +10,7 @@
 //! ```
 
 pub mod ablation;
+pub mod augment;
 pub mod data;
 pub mod dropout;
 pub mod eval;

@@ -54,6 +54,15 @@ impl LossConfig {
     pub const FULL: Self = Self { re: true, v: true, rer: true, vr: true, c: true, hand: RIGHT_WRIST };
 }
 
+/// `re+v+rer+vr+c, hand 6`: the terms on, as the weight file's note and reports name them.
+impl std::fmt::Display for LossConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let terms = [(self.re, "re"), (self.v, "v"), (self.rer, "rer"), (self.vr, "vr"), (self.c, "c")];
+        let on: Vec<&str> = terms.iter().filter(|(on, _)| *on).map(|&(_, name)| name).collect();
+        write!(f, "{}, hand {}", if on.is_empty() { "none".to_string() } else { on.join("+") }, self.hand)
+    }
+}
+
 /// The whole batch's counts that turn sums over a shard into the batch's means.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Normalisers {

@@ -103,6 +103,16 @@ fn parse_classifier<E: Element>(path: &Path, bytes: &[u8]) -> Result<Box<Classif
     Ok(weights)
 }
 
+/// What produced the weight file at `path`: its note (empty for a file without one).
+///
+/// # Errors
+/// I/O, or a header [`FormatError`].
+pub fn read_note(path: &Path) -> Result<String, LoadError> {
+    let bytes = read(path)?;
+    let note = format::read_note(&bytes).map_err(|error| LoadError::Format { path: path.to_path_buf(), error })?;
+    Ok(note.to_string())
+}
+
 /// Whether the weight file in `bytes` (read from `path`) stores f32 tables.
 fn stores_f32(path: &Path, bytes: &[u8]) -> Result<bool, LoadError> {
     let header = format::read_header(bytes).map_err(|error| LoadError::Format { path: path.to_path_buf(), error })?;

@@ -20,6 +20,7 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
+use crate::augment::{Augment, FloorMove};
 use crate::data::{WindowSpec, Windows};
 use crate::loss::{self, LossConfig, Normalisers, Targets, Terms};
 use crate::model::{Classifier, Predictor};
@@ -87,6 +88,45 @@ pub struct TrainConfig {
     /// Blocks of a freshly initialised model's backbone (48, the paper); fine-tuning keeps the
     /// depth of the model it starts from.
     pub blocks: usize,
+    /// Floor-plane moves of the training windows ([`Augment::OFF`]: none, the paper's).
+    pub augment: Augment,
+}
+
+impl TrainConfig {
+    /// Every setting on one line, as the trainer writes it into the weight file's note: `losses
+    /// re+v+rer+vr+c, hand 6; end effector last target; horizon 10; iters 5000, batch 256, lr 0.01
+    /// → 0.00001, warm-up 250, …, seed 888, threads 2, blocks 48`. A `classifier`'s line names
+    /// its class weights instead of what only a predictor uses (`L_c`'s end effector, the horizon).
+    pub fn summary(&self, classifier: bool) -> String {
+        let head = if classifier {
+            format!("losses {} + cross-entropy (class weights {:?})", self.losses, self.class_weighting)
+        } else {
+            let ee = match self.end_effector {
+                EndEffectorFrame::LastTarget => "last target",
+                EndEffectorFrame::LastInput => "last input",
+            };
+            format!("losses {}; end effector {ee}; horizon {}", self.losses, self.horizon.frames())
+        };
+        let augment = if self.augment.is_on() {
+            format!(", augment ±{}° ±{} m", self.augment.yaw_deg, self.augment.shift_m)
+        } else {
+            String::new()
+        };
+        format!(
+            "{head}; iters {}, batch {}, lr {} → {}, warm-up {}, weight decay {}, reverse {}{augment}, seed {}, \
+             threads {}, blocks {}",
+            self.iters,
+            self.batch,
+            self.lr_max,
+            self.lr_min,
+            self.warmup,
+            self.weight_decay,
+            self.reverse_p,
+            self.seed,
+            self.threads,
+            self.blocks
+        )
+    }
 }
 
 impl Default for TrainConfig {
@@ -106,6 +146,7 @@ impl Default for TrainConfig {
             threads: 2,
             horizon: Horizon::Rollout,
             blocks: intentmotion_core::BLOCKS,
+            augment: Augment::OFF,
         }
     }
 }
@@ -528,7 +569,15 @@ struct HostBatch {
     labels: Vec<u32>,
 }
 
-fn host_batch(windows: &Windows, indices: &[usize], reversed: &[bool], ee: EndEffectorFrame) -> HostBatch {
+/// The batch of windows `indices`, each reversed where `reversed` says and moved by its `moves`
+/// entry (`moves` empty: none is moved).
+fn host_batch(
+    windows: &Windows,
+    indices: &[usize],
+    reversed: &[bool],
+    moves: &[FloorMove],
+    ee: EndEffectorFrame,
+) -> HostBatch {
     let (n, target_frames) = (indices.len(), windows.spec().target);
     let mut b = HostBatch {
         inputs: Vec::with_capacity(n * FRAMES_IN * FEATURES),
@@ -541,8 +590,16 @@ fn host_batch(windows: &Windows, indices: &[usize], reversed: &[bool], ee: EndEf
         EndEffectorFrame::LastTarget => windows.end_effectors(),
         EndEffectorFrame::LastInput => windows.input_end_effectors(),
     };
-    for (&i, &reverse) in indices.iter().zip(reversed) {
-        let frames = windows.frames(i); // 50 + H frames, reversed as a whole
+    let mut moved = Vec::new();
+    for (k, (&i, &reverse)) in indices.iter().zip(reversed).enumerate() {
+        let mut frames = windows.frames(i); // 50 + H frames, reversed as a whole
+        let mut effector = effectors[i];
+        if let Some(m) = moves.get(k) {
+            moved.clear();
+            moved.extend_from_slice(frames);
+            m.apply(&mut moved, &mut effector);
+            frames = &moved;
+        }
         let mut push = |k: usize, frame: &[f32; FEATURES]| {
             let dst = if k < FRAMES_IN { &mut b.inputs } else { &mut b.targets };
             dst.extend_from_slice(frame);
@@ -552,7 +609,7 @@ fn host_batch(windows: &Windows, indices: &[usize], reversed: &[bool], ee: EndEf
         } else {
             frames.iter().enumerate().for_each(|(k, f)| push(k, f));
         }
-        b.end_effector.extend_from_slice(&effectors[i]);
+        b.end_effector.extend_from_slice(&effector);
         b.labels.push(u32::from(windows.intentions()[i]));
     }
     b
@@ -595,7 +652,7 @@ type ShardResult = (Vec<(&'static str, f32)>, Vec<Option<Vec<f32>>>);
 /// Forward and backward pass of one shard of a batch.
 fn shard_step(net: &Net, cfg: &TrainConfig, windows: &Windows, shard: Shard<'_>) -> candle_core::Result<ShardResult> {
     let dev = Device::Cpu;
-    let host = host_batch(windows, shard.indices, shard.reversed, cfg.end_effector);
+    let host = host_batch(windows, shard.indices, shard.reversed, shard.moves, cfg.end_effector);
     let inputs = Tensor::from_slice(&host.inputs, (shard.indices.len(), FRAMES_IN, FEATURES), &dev)?;
     let terms = net.terms(&cfg.losses, &inputs, &targets(&host, shard.weights, shard.norm, &dev)?)?;
     let values = terms.iter().map(|(n, t)| Ok((*n, t.to_scalar::<f32>()?))).collect::<candle_core::Result<Vec<_>>>()?;
@@ -615,6 +672,8 @@ fn shard_step(net: &Net, cfg: &TrainConfig, windows: &Windows, shard: Shard<'_>)
 struct Shard<'a> {
     indices: &'a [usize],
     reversed: &'a [bool],
+    /// Empty, or one move per index.
+    moves: &'a [FloorMove],
     weights: &'a [f32; INTENTIONS],
     norm: Normalisers,
 }
@@ -713,6 +772,11 @@ pub fn train(
                 (indices.to_vec(), reversed.to_vec())
             }
         };
+        let moves: Vec<FloorMove> = if cfg.augment.is_on() {
+            indices.iter().map(|_| cfg.augment.draw(&mut sampler.rng)).collect()
+        } else {
+            Vec::new()
+        };
         let labels = indices.iter().map(|&i| usize::from(windows.intentions()[i]));
         let norm = Normalisers {
             samples: indices.len(),
@@ -723,7 +787,11 @@ pub fn train(
         let shards: Vec<Shard<'_>> = indices
             .chunks(per_shard)
             .zip(reversed.chunks(per_shard))
-            .map(|(indices, reversed)| Shard { indices, reversed, weights: &weights, norm })
+            .enumerate()
+            .map(|(k, (indices, reversed))| {
+                let moves = moves.get(k * per_shard..(k * per_shard + indices.len())).unwrap_or_default();
+                Shard { indices, reversed, moves, weights: &weights, norm }
+            })
             .collect();
         let (terms, flat) = batch_step(net, cfg, windows, &shards)?;
         if terms.is_empty() {

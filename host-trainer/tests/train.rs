@@ -6,6 +6,7 @@ use candle_core::{Device, Tensor, Var};
 use intentmotion_core::{
     ClassifierWeights, FEATURES, FRAMES_IN, Horizon, Intention, PredictorWeights, RolloutScratch, Scratch, Window,
 };
+use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::data::{SyntheticConfig, Trial, WindowSpec, generate, windows};
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model::{Classifier, Predictor, block};
@@ -256,6 +257,23 @@ fn a_short_run_reduces_the_loss_and_is_deterministic() {
         train_predictor(&data.trials, 3, true, None, &short, BatchOrder::Seeded, true).unwrap(),
     );
     assert_eq!(a.weights, b.weights, "same seed, different weights");
+}
+
+/// Floor-plane augmentation changes what a run trains on, deterministically per seed and thread
+/// count, and a run with shifts but not rotations differs from both.
+#[test]
+fn augmented_runs_differ_from_plain_ones_and_repeat_exactly() {
+    let data = generate(SyntheticConfig { trials: 12, ..SyntheticConfig::default() });
+    let plain = TrainConfig { iters: 3, batch: 8, lr_max: 1e-3, threads: 2, ..TrainConfig::default() };
+    let moved = TrainConfig { augment: Augment { yaw_deg: 30.0, shift_m: 0.5 }, ..plain };
+    let shifted = TrainConfig { augment: Augment { yaw_deg: 0.0, shift_m: 0.5 }, ..plain };
+    let run = |cfg: &TrainConfig| train_predictor(&data.trials, 3, true, None, cfg, BatchOrder::Seeded, true).unwrap();
+    let (p, m, m2, s) = (run(&plain), run(&moved), run(&moved), run(&shifted));
+    assert_eq!(m.weights, m2.weights, "same seed, different augmented weights");
+    assert_ne!(p.weights, m.weights, "augmentation changed nothing");
+    assert_ne!(s.weights, m.weights);
+    assert_ne!(s.weights, p.weights);
+    assert!(m.history.total.iter().all(|l| l.is_finite()));
 }
 
 /// The bytes of a batch plan: per iteration, the window indices (u32 LE) and the flags.

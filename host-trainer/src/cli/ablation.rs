@@ -172,7 +172,15 @@ fn save_run(runs_dir: &Path, run: Run, r: &ablation::RowResult, data: &str) -> R
         "baselines": { "zero_velocity": m.zero_velocity, "constant_velocity": m.constant_velocity },
         "loss_total": r.history.total,
     });
-    write_file(&runs_dir.join(format!("{}.imw", run.stem())), &r.weights.to_weight_file())
+    let note = format!(
+        "intentmotion {} ablation row {:?} (embedding {}{}): {}; data {data}",
+        env!("CARGO_PKG_VERSION"),
+        run.row.name,
+        if run.row.conditioned { "on" } else { "off" },
+        if run.row.train { "" } else { ", the pretrained file as it is" },
+        r.config.summary(false)
+    );
+    write_file(&runs_dir.join(format!("{}.imw", run.stem())), &r.weights.to_weight_file_with_note(&note))
         .map_err(|e| e.to_string())?;
     let text = serde_json::to_string(&report).map_err(|e| e.to_string())?;
     write_file(&report_path(runs_dir, &run), text.as_bytes()).map_err(|e| e.to_string())

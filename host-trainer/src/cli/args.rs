@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use intentmotion_core::{Horizon, PredictorWeights};
+use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
 
@@ -125,6 +126,12 @@ pub struct RecipeArgs {
     /// Classifier cross-entropy class weights.
     #[arg(long, value_enum, default_value_t = ClassWeights::None)]
     pub class_weights: ClassWeights,
+    /// Classifier only: added to the non-collaborative logit's bias after training, so the verdict
+    /// turns when p(non-collaborative) > 1 / (1 + e^offset) (0.38 for the default 0.5) instead of
+    /// 0.5. The default was chosen by cross-validation (folds 0–7, validated on 8, README); 0 keeps
+    /// the trained bias.
+    #[arg(long, default_value_t = 0.5, value_name = "LOGIT")]
+    pub intention_offset: f32,
     /// Iterations.
     #[arg(long, default_value_t = 5000)]
     pub iters: usize,
@@ -147,6 +154,14 @@ pub struct RecipeArgs {
     /// Probability of reversing a training window in time (unused with --batch-order).
     #[arg(long, default_value_t = 0.5)]
     pub reverse: f64,
+    /// Floor-plane augmentation: rotate each training window (and its end effector) about the
+    /// vertical axis (z) through its pelvis by up to this many degrees either way (0: none).
+    #[arg(long, default_value_t = 0.0, value_name = "DEG")]
+    pub augment_yaw: f32,
+    /// Floor-plane augmentation: shift each training window along x and along y by up to this many
+    /// metres either way (0: none).
+    #[arg(long, default_value_t = 0.0, value_name = "M")]
+    pub augment_shift: f32,
     /// Seed of the initial weights (unless --init) and of the batch order (unless --batch-order).
     #[arg(long, default_value_t = 888)]
     pub seed: u64,
@@ -286,6 +301,7 @@ impl RecipeArgs {
             threads: self.threads,
             horizon: self.horizon.unwrap_or(Horizon::Rollout),
             blocks: self.blocks,
+            augment: Augment { yaw_deg: self.augment_yaw, shift_m: self.augment_shift },
         }
     }
 
@@ -308,6 +324,25 @@ impl RecipeArgs {
             (None, Some(w)) => Ok(w.horizon),
             (None, None) => Ok(Horizon::Rollout),
         }
+    }
+
+    /// The weight file's note of a run trained with `cfg` (these arguments' configuration, with
+    /// the horizon settled) on the trials `data` describes: what `eval` prints about the model.
+    pub fn note(&self, cfg: &TrainConfig, data: &str) -> String {
+        let what = if self.classifier {
+            "--classifier".to_string()
+        } else {
+            let recipe = self.recipe.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
+            format!("--recipe {recipe}, embedding {}", if self.conditioned() { "on" } else { "off" })
+        };
+        let init = self.init.as_deref().map_or("none".to_string(), |p| p.display().to_string());
+        let offset =
+            if self.classifier { format!("; intention offset {}", self.intention_offset) } else { String::new() };
+        format!(
+            "intentmotion {} train {what}: {}{offset}; init {init}; data {data}",
+            env!("CARGO_PKG_VERSION"),
+            cfg.summary(self.classifier)
+        )
     }
 
     /// Whether the predictor has an intention embedding (`--embedding`, else the recipe's).
@@ -354,5 +389,29 @@ mod tests {
         // the classifier keeps the paper's schedule unless asked
         assert_eq!(recipe(&["--classifier"]).config().warmup, 0);
         assert_eq!(recipe(&["--classifier", "--warmup", "100"]).config().warmup, 100);
+    }
+
+    #[test]
+    fn the_note_names_the_recipe_and_every_setting() {
+        let default = recipe(&["--seed", "3"]);
+        let note = default.note(&default.config(), "receiver: 900 trials");
+        for part in
+            ["train --recipe intentmotion, embedding on", "losses re+v+rer+vr+c, hand 6", "warm-up 250", "seed 3"]
+        {
+            assert!(note.contains(part), "{part:?} not in {note:?}");
+        }
+        assert!(note.ends_with("init none; data receiver: 900 trials"), "{note}");
+        assert!(!note.contains("augment"), "{note}");
+        let moved = recipe(&["--augment-yaw", "30", "--augment-shift", "0.5"]);
+        assert!(moved.note(&moved.config(), "d").contains("reverse 0.5, augment ±30° ±0.5 m, seed 888"));
+        let paper = recipe(&["--recipe", "full"]);
+        assert!(paper.note(&paper.config(), "d").contains("--recipe paper, embedding on: losses re+v+rer+vr+c"));
+        let simlpe = recipe(&["--recipe", "simlpe", "--losses", "re"]);
+        assert!(simlpe.note(&simlpe.config(), "d").contains("--recipe simlpe, embedding off: losses re, hand 6"));
+        let classifier = recipe(&["--classifier", "--class-weights", "balanced"]);
+        let note = classifier.note(&classifier.config(), "d");
+        assert!(note.contains("train --classifier: losses re+v, hand 6 + cross-entropy (class weights Balanced)"));
+        assert!(note.contains("; intention offset 0.5; init none"), "{note}");
+        assert!(!note.contains("horizon"), "{note}");
     }
 }

@@ -58,8 +58,16 @@ pub fn run(args: &Args) -> CliResult {
     let classifier_cfg = TrainConfig { losses: LossConfig::SIMLPE, ..cfg };
     let classifier = train_classifier(&train.trials, 1, None, &classifier_cfg, BatchOrder::Seeded, args.quiet)?;
     let (p_path, c_path) = (args.out.join("predictor.imw"), args.out.join("classifier.imw"));
-    write_file(&p_path, &predictor.weights.to_weight_file())?;
-    write_file(&c_path, &classifier.weights.to_weight_file())?;
+    let note = |what: &str, cfg: &TrainConfig| {
+        let trials = train.trials.len();
+        let version = env!("CARGO_PKG_VERSION");
+        format!(
+            "intentmotion {version} demo {what}: {}; data {trials} synthetic trials, folds 0-8",
+            cfg.summary(what == "classifier")
+        )
+    };
+    write_file(&p_path, &predictor.weights.to_weight_file_with_note(&note("predictor", &cfg)))?;
+    write_file(&c_path, &classifier.weights.to_weight_file_with_note(&note("classifier", &classifier_cfg)))?;
     plot::losses(
         &args.out.join("loss.png"),
         &[("predictor".to_string(), &predictor.history), ("classifier".to_string(), &classifier.history)],

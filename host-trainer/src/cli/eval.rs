@@ -5,7 +5,9 @@
 use intentmotion_core::{ClassifierWeights, Element, FRAMES_OUT, PredictorWeights, Storage};
 use intentmotion_trainer::data::Trial;
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
-use intentmotion_trainer::model_file::{load_classifier, load_classifier_int8, load_predictor, load_predictor_int8};
+use intentmotion_trainer::model_file::{
+    load_classifier, load_classifier_int8, load_predictor, load_predictor_int8, read_note,
+};
 use intentmotion_trainer::plot;
 use intentmotion_trainer::report::{self, ReportContext};
 use intentmotion_trainer::timing::{TimingReport, intention_timing};
@@ -29,6 +31,15 @@ pub fn run(args: &Args) -> CliResult {
     let Args { data, eval } = args;
     let (trials, line) = evaluation_trials(data)?;
     eprintln!("{line}");
+    for path in [&eval.weights, &eval.classifier].into_iter().flatten() {
+        let note = read_note(path)?;
+        let note = if note.is_empty() {
+            "no note (a file of weight format 3 or older, or written without one)"
+        } else {
+            &note
+        };
+        eprintln!("{}: {note}", path.display());
+    }
     if eval.int8 {
         // f32 files quantized as `build.rs` does, int8 files (`export --int8`) as they are
         let predictor = eval.weights.as_deref().map(load_predictor_int8).transpose()?;

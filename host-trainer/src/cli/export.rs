@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use intentmotion_core::ModelKind;
-use intentmotion_trainer::model_file::{load_classifier, load_predictor};
+use intentmotion_trainer::model_file::{load_classifier, load_predictor, read_note};
 
 use super::CliResult;
 use super::output::write_file;
@@ -20,19 +20,30 @@ pub struct Args {
     /// Write int8 weights (per-output-channel scales), as `INTENTMOTION_WEIGHT_STORAGE=int8` builds them.
     #[arg(long)]
     int8: bool,
+    /// The written file's note (what produced the model, printed by `eval`); default: the read
+    /// file's note.
+    #[arg(long)]
+    note: Option<String>,
 }
 
-/// Reads the weight file (either kind) and writes it with f32 or int8 storage.
+/// Reads the weight file (either kind) and writes it with f32 or int8 storage, in the current
+/// format version, with its note (or `--note`).
 pub fn run(args: &Args) -> CliResult {
     let (weights, output, int8) = (&args.weights, &args.output, args.int8);
     let bytes = std::fs::read(weights).map_err(|e| format!("{}: {e}", weights.display()))?;
     let header = intentmotion_core::format::read_header(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?;
+    let note = match &args.note {
+        Some(note) => note.clone(),
+        None => read_note(weights)?,
+    };
     let out = match (header.kind, int8) {
-        (ModelKind::Classifier, false) => load_classifier(weights)?.to_weight_file(),
-        (ModelKind::Classifier, true) => load_classifier(weights)?.quantize().to_weight_file(),
-        (ModelKind::Predictor | ModelKind::PredictorNoIntention, false) => load_predictor(weights)?.to_weight_file(),
+        (ModelKind::Classifier, false) => load_classifier(weights)?.to_weight_file_with_note(&note),
+        (ModelKind::Classifier, true) => load_classifier(weights)?.quantize().to_weight_file_with_note(&note),
+        (ModelKind::Predictor | ModelKind::PredictorNoIntention, false) => {
+            load_predictor(weights)?.to_weight_file_with_note(&note)
+        }
         (ModelKind::Predictor | ModelKind::PredictorNoIntention, true) => {
-            load_predictor(weights)?.quantize().to_weight_file()
+            load_predictor(weights)?.quantize().to_weight_file_with_note(&note)
         }
     };
     write_file(output, &out)?;

@@ -22,9 +22,11 @@ pub struct Args {
 pub fn run(args: &Args) -> CliResult {
     let Args { checkpoint, output } = args;
     let state_dict = pth::read_state_dict(checkpoint)?;
+    let name = checkpoint.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let note = format!("intentmotion {} import-pth: the PyTorch checkpoint {name}", env!("CARGO_PKG_VERSION"));
     let (bytes, what, params) = match import(state_dict).map_err(|e| format!("{}: {e}", checkpoint.display()))? {
-        ImportedModel::Predictor(w) => (w.to_weight_file(), format!("{:?}", w.kind()), w.parameters()),
-        ImportedModel::Classifier(w) => (w.to_weight_file(), "Classifier".to_string(), w.parameters()),
+        ImportedModel::Predictor(w) => (w.to_weight_file_with_note(&note), format!("{:?}", w.kind()), w.parameters()),
+        ImportedModel::Classifier(w) => (w.to_weight_file_with_note(&note), "Classifier".to_string(), w.parameters()),
     };
     write_file(output, &bytes)?;
     eprintln!("{}: {what}, {params} parameters → {} ({} bytes)", checkpoint.display(), output.display(), bytes.len());

@@ -36,10 +36,16 @@ enum InitKind {
 
 /// Writes the seeded model of `--kind`.
 pub fn run(args: &Args) -> CliResult {
+    let note = format!(
+        "intentmotion {} init --kind {} --seed {} (untrained)",
+        env!("CARGO_PKG_VERSION"),
+        args.kind.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default(),
+        args.seed
+    );
     let bytes = match args.kind {
-        InitKind::Predictor => init::predictor(args.seed, true, BLOCKS).to_weight_file(),
-        InitKind::PredictorNoIntention => init::predictor(args.seed, false, BLOCKS).to_weight_file(),
-        InitKind::Classifier => init::classifier(args.seed, BLOCKS).to_weight_file(),
+        InitKind::Predictor => init::predictor(args.seed, true, BLOCKS).to_weight_file_with_note(&note),
+        InitKind::PredictorNoIntention => init::predictor(args.seed, false, BLOCKS).to_weight_file_with_note(&note),
+        InitKind::Classifier => init::classifier(args.seed, BLOCKS).to_weight_file_with_note(&note),
     };
     write_file(&args.output, &bytes)
 }

@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use intentmotion_core::{Element, PredictorWeights};
+use intentmotion_trainer::model_file::read_note;
 
 use super::CliResult;
 
@@ -17,9 +18,9 @@ pub fn join(values: &[f32]) -> String {
     values.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",")
 }
 
-/// `{"file", "kind", "parameters", "blocks", "storage", "frames_per_forward"}` of a loaded model
-/// (`frames_per_forward`: 10, or 25 for a one-shot predictor, whose 25-frame prediction is one
-/// forward pass).
+/// `{"file", "note", "kind", "parameters", "blocks", "storage", "frames_per_forward"}` of a loaded
+/// model (`note`: what produced the file, see [`read_note`]; `frames_per_forward`: 10, or 25 for a
+/// one-shot predictor, whose 25-frame prediction is one forward pass).
 pub fn model_info(
     path: &Path,
     kind: &str,
@@ -29,6 +30,7 @@ pub fn model_info(
 ) -> serde_json::Value {
     serde_json::json!({
         "file": path.display().to_string(),
+        "note": read_note(path).unwrap_or_default(),
         "kind": kind,
         "parameters": parameters,
         "blocks": blocks,

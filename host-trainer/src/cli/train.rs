@@ -56,9 +56,16 @@ pub fn run(args: &Args) -> CliResult {
     let order = plan.as_ref().map_or(BatchOrder::Seeded, BatchOrder::Planned);
     let (bytes, history_data, what) = if recipe.classifier {
         let init = recipe.init.as_deref().map(load_classifier).transpose()?;
-        let t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
+        let mut t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
+        // The decision threshold, folded into the weights: every reader of the file (host, firmware,
+        // int8 tables) then turns its verdict at the same logit margin.
+        t.weights.head.logits.bias[1] += recipe.intention_offset;
         let blocks = t.weights.backbone.depth;
-        (t.weights.to_weight_file(), t.history, format!("classifier ({blocks} blocks), {} windows", t.windows))
+        (
+            t.weights.to_weight_file_with_note(&recipe.note(&cfg, &line)),
+            t.history,
+            format!("classifier ({blocks} blocks), {} windows", t.windows),
+        )
     } else {
         let init = recipe.init.as_deref().map(load_predictor).transpose()?;
         let cfg = TrainConfig { horizon: recipe.predictor_horizon(init.as_deref())?, ..cfg };
@@ -67,7 +74,7 @@ pub fn run(args: &Args) -> CliResult {
         let kind = predictor_kind(&t.weights);
         let (frames, blocks) = (t.weights.horizon.frames(), t.weights.backbone.depth);
         (
-            t.weights.to_weight_file(),
+            t.weights.to_weight_file_with_note(&recipe.note(&cfg, &line)),
             t.history,
             format!("{kind} ({frames} frames per forward pass, {blocks} blocks), {} windows", t.windows),
         )
