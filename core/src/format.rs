@@ -54,6 +54,8 @@ pub const VERSIONS_F32_ONLY: [u16; 2] = [1, 2];
 pub const MAX_NOTE_LEN: usize = 2048;
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 32;
+/// Bytes of the note's length field, the first of the payload (version 4).
+const NOTE_LEN_BYTES: usize = 2;
 /// The dims every file must carry, in header order.
 const DIMS: [(&str, usize); 8] = [
     ("frames_in", FRAMES_IN),
@@ -298,7 +300,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
 /// The note of a version-4 payload: its length field, then that many bytes of UTF-8.
 fn note(payload: &[u8]) -> Result<&str, FormatError> {
     let len = payload.first_chunk().map_or(0, |b| u16::from_le_bytes(*b));
-    let text = payload.get(2..).and_then(|rest| rest.get(..usize::from(len)));
+    let text = payload.get(NOTE_LEN_BYTES..).and_then(|rest| rest.get(..usize::from(len)));
     match text.map(core::str::from_utf8) {
         Some(Ok(text)) if text.len() <= MAX_NOTE_LEN => Ok(text),
         _ => Err(FormatError::BadNote { len }),
@@ -308,7 +310,11 @@ fn note(payload: &[u8]) -> Result<&str, FormatError> {
 impl Header {
     /// The byte offset of the first tensor: after the header and, from version 4, the note.
     pub fn tensors_start(&self) -> usize {
-        if self.version == VERSION { HEADER_LEN + 2 + self.note_len } else { HEADER_LEN }
+        if self.version == VERSION {
+            HEADER_LEN.saturating_add(NOTE_LEN_BYTES).saturating_add(self.note_len)
+        } else {
+            HEADER_LEN
+        }
     }
 }
 
@@ -578,7 +584,7 @@ mod write {
     /// tensors `visit` writes.
     fn payload(note: &str, visit: impl FnOnce(&mut PayloadWriter) -> Result<(), FormatError>) -> Vec<u8> {
         let end = (0..=note.len().min(MAX_NOTE_LEN)).rev().find(|&i| note.is_char_boundary(i)).unwrap_or(0);
-        let note = &note.as_bytes()[..end];
+        let note = note.as_bytes().get(..end).unwrap_or_default();
         let mut writer = PayloadWriter((note.len() as u16).to_le_bytes().to_vec());
         writer.0.extend_from_slice(note);
         // PayloadWriter never fails.
