@@ -41,9 +41,8 @@ impl Augment {
     /// One window's move.
     pub fn draw(&self, rng: &mut impl Rng) -> FloorMove {
         let mut uniform = |half: f32| if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 };
-        let yaw = uniform(self.yaw_deg).to_radians();
-        let shift = [uniform(self.shift_m), uniform(self.shift_m)];
-        FloorMove { cos: yaw.cos(), sin: yaw.sin(), shift }
+        let yaw = uniform(self.yaw_deg);
+        FloorMove::new(yaw, [uniform(self.shift_m), uniform(self.shift_m)])
     }
 }
 
@@ -59,11 +58,22 @@ impl FloorMove {
     /// The move that changes nothing (but for rounding).
     pub const IDENTITY: Self = Self { cos: 1.0, sin: 0.0, shift: [0.0, 0.0] };
 
+    /// The move that turns by `yaw_deg` about the vertical axis, then shifts by `shift` (x, y).
+    pub fn new(yaw_deg: f32, shift: [f32; 2]) -> Self {
+        let yaw = yaw_deg.to_radians();
+        Self { cos: yaw.cos(), sin: yaw.sin(), shift }
+    }
+
     /// Moves `frames` (a window, `[frame][27]`) and `end_effector` (x, y, z) in place, turning
     /// about the pelvis of the window's last observed frame (frame 49).
     pub fn apply(&self, frames: &mut [[f32; FEATURES]], end_effector: &mut [f32; 3]) {
         let Some(last) = frames.get(FRAMES_IN - 1).or(frames.last()) else { return };
         let pivot = [0, 1].map(|axis| HIPS.iter().map(|&j| last[3 * j + axis]).sum::<f32>() / HIPS.len() as f32);
+        self.apply_about(pivot, frames, end_effector.as_mut_slice());
+    }
+
+    /// Moves `frames` and the points `others` (x, y, z each) in place, turning about `pivot` (x, y).
+    pub fn apply_about(&self, pivot: [f32; 2], frames: &mut [[f32; FEATURES]], others: &mut [f32]) {
         let mut point = |p: &mut [f32]| {
             let (x, y) = (p[0] - pivot[0], p[1] - pivot[1]);
             p[0] = pivot[0] + self.cos * x - self.sin * y + self.shift[0];
@@ -72,7 +82,7 @@ impl FloorMove {
         for frame in frames.iter_mut() {
             frame.chunks_exact_mut(3).take(JOINTS).for_each(&mut point);
         }
-        point(end_effector);
+        others.chunks_exact_mut(3).for_each(point);
     }
 }
 
@@ -122,6 +132,17 @@ mod tests {
                 assert!((hip(&after, axis) - hip(&before, axis) - m.shift[axis]).abs() < 1e-5);
             }
         }
+    }
+
+    #[test]
+    fn a_scene_move_turns_about_its_pivot_then_shifts() {
+        let mut frames = vec![[0.0; FEATURES]];
+        frames[0][..3].copy_from_slice(&[1.0, 0.0, 1.5]);
+        let mut ee = [2.0, 1.0, 0.9];
+        FloorMove::new(90.0, [0.5, -1.0]).apply_about([1.0, 0.0], &mut frames, &mut ee);
+        let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+        assert!(near(&frames[0][..3], &[1.5, -1.0, 1.5]), "{:?}", &frames[0][..3]);
+        assert!(near(&ee, &[0.5, 0.0, 0.9]), "{ee:?}");
     }
 
     #[test]

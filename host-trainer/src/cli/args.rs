@@ -77,6 +77,12 @@ pub struct EvalArgs {
     /// verdict filter (`VerdictFilter`: a new verdict counts after this many in a row; 1 = raw).
     #[arg(long, value_delimiter = ',', default_value = "1,2,3,5", value_name = "HOLDS")]
     pub intention_holds: Vec<u8>,
+    /// Evaluate on the test trials moved rigidly on the floor, as a robot whose frame is turned by
+    /// YAW degrees about the vertical axis (z) through the origin and shifted by DX, DY metres
+    /// would see them (joints and end effector): how much the model depends on where the
+    /// recording was made.
+    #[arg(long, value_delimiter = ',', value_name = "YAW,DX,DY", allow_negative_numbers = true)]
+    pub move_scene: Option<Vec<f32>>,
 }
 
 /// Layout of `--data`.

@@ -3,6 +3,7 @@
 //! line say which.
 
 use intentmotion_core::{ClassifierWeights, Element, FRAMES_OUT, PredictorWeights, Storage};
+use intentmotion_trainer::augment::FloorMove;
 use intentmotion_trainer::data::Trial;
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::model_file::{
@@ -29,7 +30,19 @@ pub struct Args {
 /// Evaluates, prints the markdown table and writes the reports and plots asked for.
 pub fn run(args: &Args) -> CliResult {
     let Args { data, eval } = args;
-    let (trials, line) = evaluation_trials(data)?;
+    let (mut trials, mut line) = evaluation_trials(data)?;
+    if let Some(values) = &eval.move_scene {
+        let &[yaw, dx, dy] = values.as_slice() else {
+            return Err(format!("--move-scene takes YAW,DX,DY (3 numbers), not {values:?}").into());
+        };
+        let scene = FloorMove::new(yaw, [dx, dy]);
+        for t in &mut trials {
+            scene.apply_about([0.0, 0.0], &mut t.frames, t.end_effector.as_flattened_mut());
+        }
+        line.push_str(&format!(
+            "; every trial turned {yaw}° about the vertical axis through the origin, shifted ({dx}, {dy}) m"
+        ));
+    }
     eprintln!("{line}");
     for path in [&eval.weights, &eval.classifier].into_iter().flatten() {
         let note = read_note(path)?;
