@@ -55,9 +55,6 @@ pub struct FloorMove {
 }
 
 impl FloorMove {
-    /// The move that changes nothing (but for rounding).
-    pub const IDENTITY: Self = Self { cos: 1.0, sin: 0.0, shift: [0.0, 0.0] };
-
     /// The move that turns by `yaw_deg` about the vertical axis, then shifts by `shift` (x, y).
     pub fn new(yaw_deg: f32, shift: [f32; 2]) -> Self {
         let yaw = yaw_deg.to_radians();
@@ -146,12 +143,13 @@ mod tests {
     }
 
     #[test]
-    fn off_draws_nothing_and_identity_moves_nothing() {
+    fn off_draws_no_move_and_no_move_changes_nothing() {
         assert!(!Augment::OFF.is_on() && Augment { yaw_deg: 0.0, shift_m: 0.1 }.is_on());
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        assert_eq!(Augment::OFF.draw(&mut rng), FloorMove::IDENTITY);
+        let none = FloorMove::new(0.0, [0.0, 0.0]);
+        assert_eq!(Augment::OFF.draw(&mut rng), none);
         let (mut w, mut ee) = (window(), [1.0, 2.0, 3.0]);
-        FloorMove::IDENTITY.apply(&mut w, &mut ee);
+        none.apply(&mut w, &mut ee);
         // exact up to the rounding of `pivot + (x - pivot)`
         let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6);
         assert!(w.iter().zip(window()).all(|(a, b)| near(a, &b)) && near(&ee, &[1.0, 2.0, 3.0]));

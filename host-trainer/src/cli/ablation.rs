@@ -22,7 +22,7 @@ use serde_json::{Value, json};
 use super::CliResult;
 use super::args::{DataArgs, RecipeArgs};
 use super::data::load_data;
-use super::output::write_file;
+use super::output::{note, write_file};
 
 /// The arguments of `ablation`.
 #[derive(clap::Args)]
@@ -172,14 +172,13 @@ fn save_run(runs_dir: &Path, run: Run, r: &ablation::RowResult, data: &str) -> R
         "baselines": { "zero_velocity": m.zero_velocity, "constant_velocity": m.constant_velocity },
         "loss_total": r.history.total,
     });
-    let note = format!(
-        "intentmotion {} ablation row {:?} (embedding {}{}): {}; data {data}",
-        env!("CARGO_PKG_VERSION"),
+    let note = note(&format!(
+        "ablation row {:?} (embedding {}{}): {}; data {data}",
         run.row.name,
         if run.row.conditioned { "on" } else { "off" },
         if run.row.train { "" } else { ", the pretrained file as it is" },
         r.config.summary(false)
-    );
+    ));
     write_file(&runs_dir.join(format!("{}.imw", run.stem())), &r.weights.to_weight_file_with_note(&note))
         .map_err(|e| e.to_string())?;
     let text = serde_json::to_string(&report).map_err(|e| e.to_string())?;

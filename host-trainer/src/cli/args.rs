@@ -9,6 +9,8 @@ use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
 
+use super::output::note;
+
 /// Where the trials come from and which fold is held out.
 #[derive(Args, Clone, Debug)]
 pub struct DataArgs {
@@ -344,11 +346,7 @@ impl RecipeArgs {
         let init = self.init.as_deref().map_or("none".to_string(), |p| p.display().to_string());
         let offset =
             if self.classifier { format!("; intention offset {}", self.intention_offset) } else { String::new() };
-        format!(
-            "intentmotion {} train {what}: {}{offset}; init {init}; data {data}",
-            env!("CARGO_PKG_VERSION"),
-            cfg.summary(self.classifier)
-        )
+        note(&format!("train {what}: {}{offset}; init {init}; data {data}", cfg.summary(self.classifier)))
     }
 
     /// Whether the predictor has an intention embedding (`--embedding`, else the recipe's).

@@ -13,7 +13,7 @@ use intentmotion_trainer::report::{self, ReportContext};
 use intentmotion_trainer::train::{BatchOrder, TrainConfig, train_classifier, train_predictor};
 
 use super::CliResult;
-use super::output::{model_info, predictor_kind, write_file};
+use super::output::{model_info, note, predictor_kind, write_file};
 
 /// The arguments of `demo`.
 #[derive(clap::Args)]
@@ -58,16 +58,12 @@ pub fn run(args: &Args) -> CliResult {
     let classifier_cfg = TrainConfig { losses: LossConfig::SIMLPE, ..cfg };
     let classifier = train_classifier(&train.trials, 1, None, &classifier_cfg, BatchOrder::Seeded, args.quiet)?;
     let (p_path, c_path) = (args.out.join("predictor.imw"), args.out.join("classifier.imw"));
-    let note = |what: &str, cfg: &TrainConfig| {
-        let trials = train.trials.len();
-        let version = env!("CARGO_PKG_VERSION");
-        format!(
-            "intentmotion {version} demo {what}: {}; data {trials} synthetic trials, folds 0-8",
-            cfg.summary(what == "classifier")
-        )
-    };
-    write_file(&p_path, &predictor.weights.to_weight_file_with_note(&note("predictor", &cfg)))?;
-    write_file(&c_path, &classifier.weights.to_weight_file_with_note(&note("classifier", &classifier_cfg)))?;
+    let trials = train.trials.len();
+    let data = format!("data {trials} synthetic trials, folds 0-8");
+    let p_note = note(&format!("demo predictor: {}; {data}", cfg.summary(false)));
+    let c_note = note(&format!("demo classifier: {}; {data}", classifier_cfg.summary(true)));
+    write_file(&p_path, &predictor.weights.to_weight_file_with_note(&p_note))?;
+    write_file(&c_path, &classifier.weights.to_weight_file_with_note(&c_note))?;
     plot::losses(
         &args.out.join("loss.png"),
         &[("predictor".to_string(), &predictor.history), ("classifier".to_string(), &classifier.history)],
@@ -76,8 +72,8 @@ pub fn run(args: &Args) -> CliResult {
     let (p, parameters) = (&predictor.weights, classifier.weights.parameters());
     let ctx = ReportContext {
         models: serde_json::json!({
-            "predictor": model_info(&p_path, predictor_kind(p), (p.parameters(), p.backbone.depth), "f32", p.horizon.frames()),
-            "classifier": model_info(&c_path, "classifier", (parameters, classifier.weights.backbone.depth), "f32", FRAMES_OUT),
+            "predictor": model_info(&p_path, &p_note, predictor_kind(p), (p.parameters(), p.backbone.depth), "f32", p.horizon.frames()),
+            "classifier": model_info(&c_path, &c_note, "classifier", (parameters, classifier.weights.backbone.depth), "f32", FRAMES_OUT),
         }),
         data: format!("synthetic: {} trials, test fold {TEST_FOLD}", args.trials),
         test_fold: Some(TEST_FOLD),

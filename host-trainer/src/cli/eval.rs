@@ -44,32 +44,34 @@ pub fn run(args: &Args) -> CliResult {
         ));
     }
     eprintln!("{line}");
-    for path in [&eval.weights, &eval.classifier].into_iter().flatten() {
-        let note = read_note(path)?;
-        let note = if note.is_empty() {
-            "no note (a file of weight format 3 or older, or written without one)"
-        } else {
-            &note
-        };
-        eprintln!("{}: {note}", path.display());
+    // [predictor, classifier]: each file's note, read once, printed here and put in the report
+    let mut notes = [String::new(), String::new()];
+    for (path, note) in [&eval.weights, &eval.classifier].into_iter().zip(&mut notes) {
+        let Some(path) = path else { continue };
+        *note = read_note(path)?;
+        let shown =
+            if note.is_empty() { "no note (a file of weight format 3 or older, or written without one)" } else { note };
+        eprintln!("{}: {shown}", path.display());
     }
     if eval.int8 {
         // f32 files quantized as `build.rs` does, int8 files (`export --int8`) as they are
         let predictor = eval.weights.as_deref().map(load_predictor_int8).transpose()?;
         let classifier = eval.classifier.as_deref().map(load_classifier_int8).transpose()?;
-        report(args, &trials, line, predictor.as_deref(), classifier.as_deref())
+        report(args, &trials, line, &notes, predictor.as_deref(), classifier.as_deref())
     } else {
         let predictor = eval.weights.as_deref().map(load_predictor).transpose()?;
         let classifier = eval.classifier.as_deref().map(load_classifier).transpose()?;
-        report(args, &trials, line, predictor.as_deref(), classifier.as_deref())
+        report(args, &trials, line, &notes, predictor.as_deref(), classifier.as_deref())
     }
 }
 
-/// Evaluates the loaded models (f32 or int8 tables) and writes what `args` asks for.
+/// Evaluates the loaded models (f32 or int8 tables) and writes what `args` asks for; `notes` are
+/// the predictor's and the classifier's weight-file notes.
 fn report<E: Element>(
     args: &Args,
     trials: &[Trial],
     line: String,
+    [predictor_note, classifier_note]: &[String; 2],
     predictor: Option<&PredictorWeights<E>>,
     classifier: Option<&ClassifierWeights<E>>,
 ) -> CliResult {
@@ -93,13 +95,13 @@ fn report<E: Element>(
         let frames = p.horizon.frames();
         info.insert(
             "predictor".into(),
-            model_info(path, predictor_kind(p), (p.parameters(), p.backbone.depth), storage, frames),
+            model_info(path, predictor_note, predictor_kind(p), (p.parameters(), p.backbone.depth), storage, frames),
         );
     }
     if let (Some(path), Some(c)) = (&eval.classifier, classifier) {
         info.insert(
             "classifier".into(),
-            model_info(path, "classifier", (c.parameters(), c.backbone.depth), storage, FRAMES_OUT),
+            model_info(path, classifier_note, "classifier", (c.parameters(), c.backbone.depth), storage, FRAMES_OUT),
         );
     }
     let ctx = ReportContext { models: info.into(), data: line, test_fold: data.test_fold, hand: eval.hand };

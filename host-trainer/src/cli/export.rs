@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use intentmotion_core::ModelKind;
-use intentmotion_trainer::model_file::{load_classifier, load_predictor, read_note};
+use intentmotion_core::{ModelKind, format};
+use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 
 use super::CliResult;
 use super::output::write_file;
@@ -31,10 +31,10 @@ pub struct Args {
 pub fn run(args: &Args) -> CliResult {
     let (weights, output, int8) = (&args.weights, &args.output, args.int8);
     let bytes = std::fs::read(weights).map_err(|e| format!("{}: {e}", weights.display()))?;
-    let header = intentmotion_core::format::read_header(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?;
+    let header = format::read_header(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?;
     let note = match &args.note {
         Some(note) => note.clone(),
-        None => read_note(weights)?,
+        None => format::read_note(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?.to_string(),
     };
     let out = match (header.kind, int8) {
         (ModelKind::Classifier, false) => load_classifier(weights)?.to_weight_file_with_note(&note),

@@ -7,7 +7,7 @@ use intentmotion_core::BLOCKS;
 use intentmotion_trainer::init;
 
 use super::CliResult;
-use super::output::write_file;
+use super::output::{note, write_file};
 
 /// The arguments of `init`.
 #[derive(clap::Args)]
@@ -36,12 +36,8 @@ enum InitKind {
 
 /// Writes the seeded model of `--kind`.
 pub fn run(args: &Args) -> CliResult {
-    let note = format!(
-        "intentmotion {} init --kind {} --seed {} (untrained)",
-        env!("CARGO_PKG_VERSION"),
-        args.kind.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default(),
-        args.seed
-    );
+    let kind = args.kind.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
+    let note = note(&format!("init --kind {kind} --seed {} (untrained)", args.seed));
     let bytes = match args.kind {
         InitKind::Predictor => init::predictor(args.seed, true, BLOCKS).to_weight_file_with_note(&note),
         InitKind::PredictorNoIntention => init::predictor(args.seed, false, BLOCKS).to_weight_file_with_note(&note),

@@ -3,7 +3,6 @@
 use std::path::Path;
 
 use intentmotion_core::{Element, PredictorWeights};
-use intentmotion_trainer::model_file::read_note;
 
 use super::CliResult;
 
@@ -18,11 +17,17 @@ pub fn join(values: &[f32]) -> String {
     values.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",")
 }
 
+/// A weight file's note: `intentmotion <version> <what>`, `what` naming the command and its settings.
+pub fn note(what: &str) -> String {
+    format!("intentmotion {} {what}", env!("CARGO_PKG_VERSION"))
+}
+
 /// `{"file", "note", "kind", "parameters", "blocks", "storage", "frames_per_forward"}` of a loaded
-/// model (`note`: what produced the file, see [`read_note`]; `frames_per_forward`: 10, or 25 for a
+/// model (`note`: what produced the file, its weight-file note; `frames_per_forward`: 10, or 25 for a
 /// one-shot predictor, whose 25-frame prediction is one forward pass).
 pub fn model_info(
     path: &Path,
+    note: &str,
     kind: &str,
     (parameters, blocks): (usize, usize),
     storage: &str,
@@ -30,7 +35,7 @@ pub fn model_info(
 ) -> serde_json::Value {
     serde_json::json!({
         "file": path.display().to_string(),
-        "note": read_note(path).unwrap_or_default(),
+        "note": note,
         "kind": kind,
         "parameters": parameters,
         "blocks": blocks,
