@@ -135,11 +135,11 @@ pub struct RecipeArgs {
     #[arg(long, value_enum, default_value_t = ClassWeights::None)]
     pub class_weights: ClassWeights,
     /// Classifier only: added to the non-collaborative logit's bias after training, so the verdict
-    /// turns when p(non-collaborative) > 1 / (1 + e^offset) (0.38 for the default 0.5) instead of
-    /// 0.5. The default was chosen by cross-validation (folds 0–7, validated on 8, README); 0 keeps
-    /// the trained bias.
-    #[arg(long, default_value_t = 0.5, value_name = "LOGIT")]
-    pub intention_offset: f32,
+    /// turns when p(non-collaborative) > 1 / (1 + e^offset) (0.38 for 0.5) instead of 0.5.
+    /// Default: the recipe's (0.5 for `intentmotion`, chosen by cross-validation on folds 0–7,
+    /// validated on 8, README; 0, the trained bias, for `paper` and `simlpe`).
+    #[arg(long, value_name = "LOGIT")]
+    pub intention_offset: Option<f32>,
     /// Iterations.
     #[arg(long, default_value_t = 5000)]
     pub iters: usize,
@@ -159,9 +159,10 @@ pub struct RecipeArgs {
     /// Adam L2 weight decay.
     #[arg(long, default_value_t = 1e-4)]
     pub weight_decay: f32,
-    /// Probability of reversing a training window in time (unused with --batch-order).
-    #[arg(long, default_value_t = 0.5)]
-    pub reverse: f64,
+    /// Probability of reversing a training window in time (unused with --batch-order). Default: the
+    /// recipe's (0.5, the paper's, but 0 for an `intentmotion` classifier, README).
+    #[arg(long)]
+    pub reverse: Option<f64>,
     /// Floor-plane augmentation: rotate each training window (and its end effector) about the
     /// vertical axis (z) through its pelvis by up to this many degrees either way (0: none).
     #[arg(long, default_value_t = 0.0, value_name = "DEG")]
@@ -190,9 +191,9 @@ pub struct RecipeArgs {
 /// `--recipe`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Recipe {
-    /// IntentMotion (intention embedding, L_re + L_v + L_rer + L_vr + L_c) with a learning-rate
-    /// warm-up over 5 % of the iterations (250 of 5000): the best measured by cross-validation
-    /// (folds 0–7, validated on 8).
+    /// IntentMotion (intention embedding, L_re + L_v + L_rer + L_vr; without the paper's L_c) with
+    /// a learning-rate warm-up over 5 % of the iterations (250 of 5000): the best measured by
+    /// cross-validation (folds 0–7, validated on 8).
     #[value(name = "intentmotion")]
     IntentMotion,
     /// IntentMotion as the paper trains it (no warm-up).
@@ -212,9 +213,40 @@ impl Recipe {
         }
     }
 
-    /// Whether the recipe's predictor has the intention embedding and IntentMotion's losses.
+    /// Whether the recipe's predictor has the intention embedding.
     pub const fn intentmotion(self) -> bool {
         !matches!(self, Self::Simlpe)
+    }
+
+    /// The probability of reversing a training window in time: the paper's 0.5, but 0 for a
+    /// classifier of the `intentmotion` recipe. A reversed window keeps its label, so the paper's
+    /// classifier also learns retreats played backwards as "non-collaborative"; without them its
+    /// cross-validated macro-F1 rose on both tracks (README).
+    pub const fn reverse(self, classifier: bool) -> f64 {
+        match (self, classifier) {
+            (Self::IntentMotion, true) => 0.0,
+            _ => 0.5,
+        }
+    }
+
+    /// The classifier's decision offset (`--intention-offset`): 0.5 for `intentmotion`, chosen by
+    /// cross-validation; 0 (the trained bias) for the paper's recipes.
+    pub const fn intention_offset(self) -> f32 {
+        match self {
+            Self::IntentMotion => 0.5,
+            Self::Paper | Self::Simlpe => 0.0,
+        }
+    }
+
+    /// The recipe's predictor loss terms. `intentmotion` leaves out L_c: on cross-validation it
+    /// cost accuracy on both tracks (full length, fold 8: receiver −7 % / −12 % body / hand
+    /// without it, giver −4 % / −11 %; the giver screening over 3 seeds: +7 % / +18 % with it).
+    pub const fn losses(self) -> LossConfig {
+        match self {
+            Self::IntentMotion => LossConfig { c: false, ..LossConfig::FULL },
+            Self::Paper => LossConfig::FULL,
+            Self::Simlpe => LossConfig::SIMLPE,
+        }
     }
 }
 
@@ -273,8 +305,7 @@ impl RecipeArgs {
     /// The library's training configuration of these arguments (horizon: `--horizon`, else 10;
     /// see [`RecipeArgs::predictor_horizon`] for fine-tuning).
     pub fn config(&self) -> TrainConfig {
-        let mut losses =
-            if !self.classifier && self.recipe.intentmotion() { LossConfig::FULL } else { LossConfig::SIMLPE };
+        let mut losses = if self.classifier { LossConfig::SIMLPE } else { self.recipe.losses() };
         if let Some(terms) = &self.losses {
             losses = LossConfig {
                 re: terms.contains(&LossTerm::Re),
@@ -296,7 +327,7 @@ impl RecipeArgs {
             warmup: self.warmup.unwrap_or(if self.classifier { 0 } else { self.recipe.warmup(self.iters) }),
             weight_decay: self.weight_decay,
             seed: self.seed,
-            reverse_p: self.reverse,
+            reverse_p: self.reverse.unwrap_or(self.recipe.reverse(self.classifier)),
             losses,
             end_effector: match self.end_effector {
                 EeFrame::Target => EndEffectorFrame::LastTarget,
@@ -337,16 +368,21 @@ impl RecipeArgs {
     /// The weight file's note of a run trained with `cfg` (these arguments' configuration, with
     /// the horizon settled) on the trials `data` describes: what `eval` prints about the model.
     pub fn note(&self, cfg: &TrainConfig, data: &str) -> String {
+        let recipe = self.recipe.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
         let what = if self.classifier {
-            "--classifier".to_string()
+            format!("--classifier --recipe {recipe}")
         } else {
-            let recipe = self.recipe.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
             format!("--recipe {recipe}, embedding {}", if self.conditioned() { "on" } else { "off" })
         };
         let init = self.init.as_deref().map_or("none".to_string(), |p| p.display().to_string());
         let offset =
-            if self.classifier { format!("; intention offset {}", self.intention_offset) } else { String::new() };
+            if self.classifier { format!("; intention offset {}", self.intention_offset()) } else { String::new() };
         note(&format!("train {what}: {}{offset}; init {init}; data {data}", cfg.summary(self.classifier)))
+    }
+
+    /// The classifier's decision offset: `--intention-offset`, else the recipe's.
+    pub fn intention_offset(&self) -> f32 {
+        self.intention_offset.unwrap_or(self.recipe.intention_offset())
     }
 
     /// Whether the predictor has an intention embedding (`--embedding`, else the recipe's).
@@ -377,7 +413,8 @@ mod tests {
     fn the_default_is_the_measured_best_and_paper_is_one_flag_away() {
         let default = recipe(&[]);
         let cfg = default.config();
-        assert_eq!((cfg.warmup, cfg.losses, default.conditioned()), (250, LossConfig::FULL, true));
+        let without_c = LossConfig { c: false, ..LossConfig::FULL };
+        assert_eq!((cfg.warmup, cfg.losses, default.conditioned()), (250, without_c, true));
         for name in ["paper", "full"] {
             let paper = recipe(&["--recipe", name]);
             let cfg = paper.config();
@@ -393,14 +430,22 @@ mod tests {
         // the classifier keeps the paper's schedule unless asked
         assert_eq!(recipe(&["--classifier"]).config().warmup, 0);
         assert_eq!(recipe(&["--classifier", "--warmup", "100"]).config().warmup, 100);
+        // windows are reversed as in the paper, but for the default recipe's classifier; the
+        // decision offset is the default recipe's alone; each flag overrides it
+        assert_eq!((recipe(&[]).config().reverse_p, recipe(&["--classifier"]).config().reverse_p), (0.5, 0.0));
+        for paper in [recipe(&["--classifier", "--recipe", "paper"]), recipe(&["--classifier", "--recipe", "simlpe"])] {
+            assert_eq!((paper.config().reverse_p, paper.intention_offset()), (0.5, 0.0));
+        }
+        assert_eq!(recipe(&["--classifier"]).intention_offset(), 0.5);
+        let asked = recipe(&["--classifier", "--reverse", "0.25", "--intention-offset", "1"]);
+        assert_eq!((asked.config().reverse_p, asked.intention_offset()), (0.25, 1.0));
     }
 
     #[test]
     fn the_note_names_the_recipe_and_every_setting() {
         let default = recipe(&["--seed", "3"]);
         let note = default.note(&default.config(), "receiver: 900 trials");
-        for part in
-            ["train --recipe intentmotion, embedding on", "losses re+v+rer+vr+c, hand 6", "warm-up 250", "seed 3"]
+        for part in ["train --recipe intentmotion, embedding on", "losses re+v+rer+vr, hand 6", "warm-up 250", "seed 3"]
         {
             assert!(note.contains(part), "{part:?} not in {note:?}");
         }
@@ -414,7 +459,10 @@ mod tests {
         assert!(simlpe.note(&simlpe.config(), "d").contains("--recipe simlpe, embedding off: losses re, hand 6"));
         let classifier = recipe(&["--classifier", "--class-weights", "balanced"]);
         let note = classifier.note(&classifier.config(), "d");
-        assert!(note.contains("train --classifier: losses re+v, hand 6 + cross-entropy (class weights Balanced)"));
+        assert!(note.contains(
+            "train --classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced)"
+        ));
+        assert!(note.contains("reverse 0, seed 888"), "{note}");
         assert!(note.contains("; intention offset 0.5; init none"), "{note}");
         assert!(!note.contains("horizon"), "{note}");
     }

@@ -59,7 +59,7 @@ pub fn run(args: &Args) -> CliResult {
         let mut t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
         // The decision threshold, folded into the weights: every reader of the file (host, firmware,
         // int8 tables) then turns its verdict at the same logit margin.
-        t.weights.head.logits.bias[1] += recipe.intention_offset;
+        t.weights.head.logits.bias[1] += recipe.intention_offset();
         let blocks = t.weights.backbone.depth;
         (
             t.weights.to_weight_file_with_note(&recipe.note(&cfg, &line)),
