@@ -196,7 +196,8 @@ pub enum Recipe {
     /// cross-validation (folds 0–7, validated on 8).
     #[value(name = "intentmotion")]
     IntentMotion,
-    /// IntentMotion as the paper trains it (no warm-up).
+    /// IntentMotion as the paper trains it (no warm-up, all five losses; a classifier on reversed
+    /// windows, without a decision offset).
     #[value(alias = "full")]
     Paper,
     /// siMLPe as the paper trains it: no embedding, L_re + L_v, no warm-up.
@@ -204,12 +205,14 @@ pub enum Recipe {
 }
 
 impl Recipe {
-    /// The recipe's learning-rate warm-up for a predictor of `iters` iterations: 5 % of them for
-    /// `intentmotion` (250 of the paper's 5000), none for the paper's recipes.
-    pub const fn warmup(self, iters: usize) -> usize {
-        match self {
-            Self::IntentMotion => iters / 20,
-            Self::Paper | Self::Simlpe => 0,
+    /// The recipe's learning-rate warm-up for a run of `iters` iterations: 5 % of them for an
+    /// `intentmotion` predictor (250 of the paper's 5000), none for the paper's recipes and for
+    /// every classifier (the warm-up did not change its cross-validated macro-F1: 0.810 against
+    /// 0.807, README).
+    pub const fn warmup(self, iters: usize, classifier: bool) -> usize {
+        match (self, classifier) {
+            (Self::IntentMotion, false) => iters / 20,
+            _ => 0,
         }
     }
 
@@ -322,9 +325,7 @@ impl RecipeArgs {
             batch: self.batch,
             lr_max: self.lr,
             lr_min: self.lr_min,
-            // the classifier's warm-up stays the paper's: it did not change its cross-validated
-            // macro-F1 (0.810 against 0.807, README)
-            warmup: self.warmup.unwrap_or(if self.classifier { 0 } else { self.recipe.warmup(self.iters) }),
+            warmup: self.warmup.unwrap_or(self.recipe.warmup(self.iters, self.classifier)),
             weight_decay: self.weight_decay,
             seed: self.seed,
             reverse_p: self.reverse.unwrap_or(self.recipe.reverse(self.classifier)),
