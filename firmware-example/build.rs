@@ -3,12 +3,13 @@
 //! on baked-in inputs and writes inputs and expected outputs as `u32` bit patterns to
 //! `$OUT_DIR/expected.rs`:
 //!
-//! * three synthetic 50-frame windows (standing, walking, reaching), generated deterministically:
-//!   predictor forward and 25-frame rollout for both intentions, classifier logits and class,
-//!   classifier + predictor pipeline (per-step logits, mode of 3);
+//! * three synthetic 50-frame windows (standing, walking, reaching), generated deterministically,
+//!   each with the robot's end effector at its last frame: predictor forward and 25-frame rollout
+//!   for both intentions, classifier logits and class, classifier + predictor pipeline (per-step
+//!   logits, mode of 3);
 //! * a stream of newline-separated protocol lines from a walking person with malformed lines,
-//!   wrong lengths, NaN-like values, out-of-order timestamps, dropped joints and a skipped frame,
-//!   with the reply each line must get; the final predictions are computed here from a window the
+//!   wrong lengths, NaN-like values, out-of-order timestamps, dropped joints, a skipped frame and a
+//!   frame without its end effector, with the reply each line must get; the final predictions are computed here from a window the
 //!   scenario builds itself, holding each dropped value as the drop-out policy says.
 //!
 //! Also puts `memory.x` on the linker path and selects the linker scripts (`link.rs`, shared with
@@ -24,8 +25,8 @@ use std::path::PathBuf;
 use intentmotion::protocol::LINE_CAPACITY;
 use intentmotion::stream::{ALL_JOINTS, StreamConfig};
 use intentmotion::{
-    CLASSIFIER, FEATURES, FRAMES_IN, Frame, Intention, JOINTS, PREDICTOR, PREDICTOR_CRC32, RIGHT_WRIST, RolloutScratch,
-    Window,
+    CLASSIFIER, Classification, FEATURES, FRAMES_IN, Frame, Intention, JOINTS, PREDICTOR, PREDICTOR_CRC32, RIGHT_WRIST,
+    RolloutScratch, Window,
 };
 
 type BuildResult<T = ()> = Result<T, Box<dyn Error>>;
@@ -163,8 +164,11 @@ fn write_cases(src: &mut String) -> BuildResult {
     writeln!(src, "pub static CASES: [Case; {}] = [", cases.len())?;
     for (name, motion, seed) in cases {
         let window = window_of(motion, seed)?;
+        let ee = case_end_effector(seed);
         write!(src, "Case {{ name: {name:?}, window: &")?;
         frames(src, window.frames())?;
+        src.push_str(", end_effector: ");
+        bits(src, &ee)?;
         src.push_str(", forward: [");
         for intention in Intention::ALL {
             src.push('&');
@@ -178,11 +182,11 @@ fn write_cases(src: &mut String) -> BuildResult {
             frames(src, &PREDICTOR.rollout(&window, intention, &mut scratch))?;
             src.push(',');
         }
-        let class = CLASSIFIER.classify(&window, &mut intentmotion::Scratch::new());
+        let class = CLASSIFIER.classify(&window, Some(ee), &mut intentmotion::Scratch::new())?;
         src.push_str("], logits: ");
         bits(src, &class.logits)?;
         write!(src, ", class: {}, pipeline: &", class.intention.label())?;
-        let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, &mut scratch);
+        let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, Some(ee), &mut scratch)?;
         frames(src, &labelled.frames)?;
         src.push_str(", pipeline_logits: [");
         for step in &labelled.steps {
@@ -193,6 +197,12 @@ fn write_cases(src: &mut String) -> BuildResult {
     }
     writeln!(src, "];")?;
     Ok(())
+}
+
+/// The robot's end effector at a case window's last frame: its gripper held out towards the
+/// person, a little differently per case.
+fn case_end_effector(seed: u32) -> [f32; 3] {
+    [0.75 - 0.05 * seed as f32, -0.2, 1.05 + 0.02 * seed as f32]
 }
 
 // ---------------------------------------------------------------- the protocol stream
@@ -211,6 +221,13 @@ struct Scenario {
     last_t: u64,
     /// The slots since the last reset as the drop-out policy must fill them (held values in).
     held: Vec<Frame>,
+    /// Whether good frames carry the robot's end effector (`"ee"`, [`stream_end_effector`]).
+    with_ee: bool,
+}
+
+/// The robot's end effector in stream frame `k`: its gripper moving slowly towards the person.
+fn stream_end_effector(k: usize) -> [f32; 3] {
+    [1.1 - 0.004 * k as f32, -0.25, 1.0 + 0.001 * k as f32]
 }
 
 /// Timestamp of frame `k` at 30 Hz (steps of 33 and 34 ms).
@@ -265,17 +282,34 @@ impl Scenario {
         self.slots += skipped + 1;
         self.last_t = t;
         let valid_field = if valid == ALL_JOINTS { String::new() } else { format!(",\"valid\":{valid}") };
-        let line = format!("{{\"t\":{t},\"joints\":[{}]{valid_field}}}", numbers(&sent));
+        let ee_field =
+            if self.with_ee { format!(",\"ee\":[{}]", numbers(&stream_end_effector(k))) } else { String::new() };
+        let line = format!("{{\"t\":{t},\"joints\":[{}]{valid_field}{ee_field}}}", numbers(&sent));
         let have = self.slots.min(FRAMES_IN);
         let reply = format!("{{\"ok\":\"frame\",\"have\":{have},\"valid\":{observed}}}\n");
         self.line(&line, &format!("frame {k}"), &format!("Expect::Reply({reply:?})"))
     }
 }
 
+/// The `Expect` source of a classification reply.
+fn expect_classification(class: &Classification) -> BuildResult<String> {
+    let mut want = String::from("Expect::Classification { logits: ");
+    bits(&mut want, &class.logits)?;
+    write!(want, ", intention: {} }}", class.intention.label())?;
+    Ok(want)
+}
+
 fn write_stream(src: &mut String) -> BuildResult {
     let max_gap = StreamConfig::DEFAULT.max_gap();
-    let mut s =
-        Scenario { text: String::new(), expect: String::new(), replies: 0, slots: 0, last_t: 0, held: Vec::new() };
+    let mut s = Scenario {
+        text: String::new(),
+        expect: String::new(),
+        replies: 0,
+        slots: 0,
+        last_t: 0,
+        held: Vec::new(),
+        with_ee: true,
+    };
     let mut noise = Noise(7);
     let walk = |k: usize, noise: &mut Noise| pose(Motion::Walking, k + 40, noise);
 
@@ -321,6 +355,9 @@ fn write_stream(src: &mut String) -> BuildResult {
     s.error(&format!("{{\"t\":{},\"joints\":[{f}]}}", t_of(3)), "timestamp from the past", "out_of_order")?;
     s.error("{\"cmd\":\"dance\"}", "unknown command", "bad_value")?;
     s.error("{\"cmd\":\"predict\",\"intention\":2}", "intention 2", "bad_value")?;
+    s.error(&format!("{{\"t\":{t},\"joints\":[{f}],\"ee\":[0.5,1]}}"), "end effector of 2 values", "bad_value")?;
+    s.error(&format!("{{\"t\":{t},\"joints\":[{f}],\"ee\":[0.5,1,40]}}"), "end effector at 40 m", "bad_value")?;
+    s.error("{\"cmd\":\"classify\",\"ee\":[0,0,1]}", "end effector in a command", "unexpected_field")?;
     let overlong = format!("{{\"t\":{t},\"joints\":[{}]}}", vec![format!("{:.48}", 0.5f64); FEATURES].join(","));
     if overlong.len() <= LINE_CAPACITY {
         return Err("the overlong line fits the line buffer".into());
@@ -367,14 +404,25 @@ fn write_stream(src: &mut String) -> BuildResult {
     let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, &mut scratch);
     let line = "{\"frames\":25,\"cmd\":\"predict\",\"intention\":1}";
     expect(&mut s, line, "predict 25 frames, intention 1", &rollout, Intention::NonCollaborative)?;
-    let class = CLASSIFIER.classify(&window, &mut intentmotion::Scratch::new());
+    let ee = Some(stream_end_effector(69));
+    let class = CLASSIFIER.classify(&window, ee, &mut intentmotion::Scratch::new())?;
     let pipeline = PREDICTOR.rollout(&window, class.intention, &mut scratch);
     let line = "{\"cmd\":\"predict\",\"frames\":25}";
     expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
-    let mut want = String::from("Expect::Classification { logits: ");
-    bits(&mut want, &class.logits)?;
-    write!(want, ", intention: {} }}", class.intention.label())?;
-    s.line("{\"cmd\":\"classify\"}", "classify", &want)?;
+    s.line("{\"cmd\":\"classify\"}", "classify", &expect_classification(&class)?)?;
+
+    // A frame without its end effector: a classifier that sees the window from it cannot
+    // classify until a frame brings one again; one of the world frame does not need it.
+    s.with_ee = false;
+    good(70, &mut s, &mut noise)?;
+    let window = Window::new(s.held[s.held.len() - FRAMES_IN..].try_into()?)?;
+    let want = match CLASSIFIER.classify(&window, None, &mut intentmotion::Scratch::new()) {
+        Ok(class) => expect_classification(&class)?,
+        Err(_) => String::from("Expect::Error(\"no_end_effector\")"),
+    };
+    s.line("{\"cmd\":\"classify\"}", "classify after a frame without its end effector", &want)?;
+    s.with_ee = true;
+    good(71, &mut s, &mut noise)?;
 
     writeln!(src, "/// Newline-separated protocol lines, as a robot computer would send them.")?;
     writeln!(src, "pub const STREAM: &str = {:?};", s.text)?;

@@ -158,7 +158,7 @@ fn int8_models_stay_close_to_golden() {
     let mut same_class = 0;
     let cases = golden_c["cases"].as_array().expect("cases");
     for case in cases {
-        let class = classifier.classify(&window(case), &mut forward);
+        let class = classifier.classify(&window(case), None, &mut forward).expect("a world-frame classifier");
         same_class += usize::from(class.intention == intention(&case["forward"]["predicted_class"]));
         worst.record("int8 classifier logits", max_error(&class.logits, &case["forward"]["logits"]), f64::INFINITY);
     }
@@ -186,7 +186,7 @@ fn classifier_matches_golden_logits_rollouts_and_mode_of_3() {
     assert_eq!(cases.len(), 10);
     for case in cases {
         let window = window(case);
-        let (class, motion) = classifier.classify_with_motion(&window, &mut forward);
+        let (class, motion) = classifier.classify_with_motion(&window, None, &mut forward).expect("world frame");
         worst.record("classifier logits", max_error(&class.logits, &case["forward"]["logits"]), LOGIT_TOLERANCE);
         assert_eq!(class.intention, intention(&case["forward"]["predicted_class"]), "{}", case["name"]);
         worst.record(
@@ -195,9 +195,10 @@ fn classifier_matches_golden_logits_rollouts_and_mode_of_3() {
             POSITION_TOLERANCE_M,
         );
         for (name, labelled) in [
-            ("self_rollout", classifier.self_rollout(&window, &mut scratch)),
-            ("pipeline", classifier.rollout_with(&predictor, &window, &mut scratch)),
+            ("self_rollout", classifier.self_rollout(&window, None, &mut scratch)),
+            ("pipeline", classifier.rollout_with(&predictor, &window, None, &mut scratch)),
         ] {
+            let labelled = labelled.expect("a world-frame classifier");
             let want = &case[name];
             let steps: Vec<Intention> = labelled.steps.iter().map(|s| s.intention).collect();
             let want_steps: Vec<Intention> =

@@ -5,6 +5,7 @@
 //! window      [50 frames][27]        oldest first
 //! DCT · window            [50 coeffs][27]      frame_major     (folded DCT: spare holds the folded window;
 //!                                                               rows in the order of dct::coefficient_of_row)
+//! − origin · DC_ROW_SUM   row 0 only           frame_major     (the classifier's end-effector frame; else 0)
 //! fc_in (each row)        [50][27]             spare
 //! transpose + offset      [27][50]             feature_major   (columns back in the natural order 0..50;
 //!                                                               offset: intention embedding or 0)
@@ -26,7 +27,7 @@
 //! multiply-adds per forward. Only the rounding differs from the reference order (the parity
 //! tests bound it against the float64 reference).
 
-use crate::dct::{coefficient_of_row, folded_dct};
+use crate::dct::{DC_ROW_SUM, coefficient_of_row, folded_dct};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::linear::matmul;
@@ -65,12 +66,31 @@ impl Default for Scratch {
 }
 
 impl<E: Element> Backbone<E> {
-    /// Runs the backbone up to the blocks' output on `window`, adding `offset` to every DCT row
-    /// after fc_in; leaves `z` (`[27][50]`) in `scratch` for [`Backbone::motion`] and
-    /// [`Backbone::pooled`].
-    pub(crate) fn forward(&self, window: &[Frame; FRAMES_IN], offset: &[f32; FEATURES], scratch: &mut Scratch) {
+    /// Runs the backbone up to the blocks' output on `window` seen from `origin` (every joint of
+    /// every frame minus `origin`, a point in metres; `[0; 3]`: the window as it is), adding
+    /// `offset` to every DCT row after fc_in; leaves `z` (`[27][50]`) in `scratch` for
+    /// [`Backbone::motion`] and [`Backbone::pooled`].
+    ///
+    /// A constant shift of the frames moves only the DC coefficient: `DCT · (window − origin)` is
+    /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0).
+    /// Subtracting `0.0` is exact, so a zero origin leaves every bit as it was.
+    pub(crate) fn forward(
+        &self,
+        window: &[Frame; FRAMES_IN],
+        origin: &[f32; 3],
+        offset: &[f32; FEATURES],
+        scratch: &mut Scratch,
+    ) {
         let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
         folded_dct(window, spare, frame_major);
+        if let Some(dc) = frame_major.first_mut() {
+            let shift = origin.map(|o| o * DC_ROW_SUM);
+            for joint in dc.chunks_exact_mut(3) {
+                for (value, s) in joint.iter_mut().zip(shift) {
+                    *value -= s;
+                }
+            }
+        }
         self.fc_in.apply(frame_major, spare);
         transpose(spare, feature_major, coefficient_of_row);
         for (row, &o) in feature_major.iter_mut().zip(offset) {

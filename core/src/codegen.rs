@@ -26,7 +26,7 @@ pub fn write_predictor<E: Element>(out: &mut impl Write, krate: &str, weights: &
 /// # Errors
 /// The writer's.
 pub fn write_classifier<E: Element>(out: &mut impl Write, krate: &str, weights: &ClassifierWeights<E>) -> fmt::Result {
-    let ClassifierWeights { backbone, head: Head { hidden1, hidden2, logits } } = weights;
+    let ClassifierWeights { backbone, head: Head { hidden1, hidden2, logits }, input } = weights;
     write!(out, "{krate}::ClassifierWeights {{ backbone: ")?;
     write_backbone(out, krate, backbone)?;
     write!(out, ", head: {krate}::Head {{ hidden1: ")?;
@@ -35,7 +35,7 @@ pub fn write_classifier<E: Element>(out: &mut impl Write, krate: &str, weights: 
     write_linear(out, krate, hidden2)?;
     out.write_str(", logits: ")?;
     write_linear(out, krate, logits)?;
-    out.write_str(" } }")
+    write!(out, " }}, input: {krate}::ClassifierInput::{input:?} }}")
 }
 
 fn write_backbone<E: Element>(out: &mut impl Write, krate: &str, backbone: &Backbone<E>) -> fmt::Result {

@@ -79,6 +79,10 @@ pub static IDCT_COLS_ONE_SHOT: [[f32; ONE_SHOT_FRAMES]; FRAMES_IN] = dct_block(0
 /// [`IDCT_ROW_SUMS`] of rows `0..25`.
 pub static IDCT_ROW_SUMS_ONE_SHOT: [f32; ONE_SHOT_FRAMES] = idct_row_sums();
 
+/// `Σₙ DCT[0][n]` (√50 up to rounding): the DC coefficient of a window whose every frame is 1.
+/// The other rows sum to 0, so shifting a window by `c` moves only its DC coefficient, by `c · DC_ROW_SUM`.
+pub static DC_ROW_SUM: f32 = dc_row_sum();
+
 /// `block[j][n] = DCT[first + stride · j][n]`, `j < ROWS`, `n < COLS`: a block of the DCT's rows
 /// and leading columns, as the folded halves and the used IDCT rows take it.
 #[allow(
@@ -119,6 +123,21 @@ const fn idct_row_sums<const N: usize>() -> [f32; N] {
         t += 1;
     }
     sums
+}
+
+#[allow(
+    clippy::indexing_slicing,
+    clippy::arithmetic_side_effects,
+    reason = "const evaluation: an out-of-bounds index or an overflow is a compile error, not a runtime panic"
+)]
+const fn dc_row_sum() -> f32 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    while n < FRAMES_IN {
+        sum += DCT[0][n];
+        n += 1;
+    }
+    sum
 }
 
 #[cfg(test)]
@@ -192,6 +211,27 @@ mod tests {
             assert!((f64::from(IDCT_ROW_SUMS_ONE_SHOT[t]) - exact).abs() < 1e-6, "frame {t}");
             if t < FRAMES_OUT {
                 assert_eq!(IDCT_ROW_SUMS[t].to_bits(), IDCT_ROW_SUMS_ONE_SHOT[t].to_bits());
+            }
+        }
+    }
+
+    /// Shifting a window by a constant moves only its DC coefficient, by `c · DC_ROW_SUM` (the
+    /// premise of the classifier's end-effector frame, [`crate::backbone`]).
+    #[test]
+    fn a_constant_shift_moves_only_the_dc_coefficient() {
+        assert!((f64::from(DC_ROW_SUM) - 50f64.sqrt()).abs() < 1e-5, "{DC_ROW_SUM}");
+        let window: [[f32; 3]; FRAMES_IN] =
+            core::array::from_fn(|n| core::array::from_fn(|c| ((n * 5 + c * 11) % 13) as f32 * 0.17 - 1.0));
+        let c = [0.8f32, -2.5, 1.1];
+        let shifted = window.map(|f| core::array::from_fn(|i| f[i] - c[i]));
+        let (mut folded, mut out, mut out_shifted) =
+            ([[0.0; 3]; FRAMES_IN], [[0.0; 3]; FRAMES_IN], [[0.0; 3]; FRAMES_IN]);
+        folded_dct(&window, &mut folded, &mut out);
+        folded_dct(&shifted, &mut folded, &mut out_shifted);
+        for (row, (a, b)) in out.iter().zip(&out_shifted).enumerate() {
+            for i in 0..3 {
+                let moved = if coefficient_of_row(row) == 0 { c[i] * DC_ROW_SUM } else { 0.0 };
+                assert!((a[i] - moved - b[i]).abs() < 2e-5, "row {row}, column {i}: {} vs {}", a[i] - moved, b[i]);
             }
         }
     }

@@ -57,3 +57,35 @@ impl fmt::Display for WindowError {
 }
 
 impl core::error::Error for WindowError {}
+
+/// Why a classifier could not classify a window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ClassifyError {
+    /// The classifier sees its window from the end effector, and none was given.
+    NoEndEffector,
+    /// The end effector given is not finite or beyond ±[`crate::PLAUSIBLE_LIMIT_M`].
+    BadEndEffector {
+        /// 0 = x, 1 = y, 2 = z.
+        axis: usize,
+        /// The value, metres.
+        value: f32,
+    },
+}
+
+impl fmt::Display for ClassifyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NoEndEffector => {
+                f.write_str("the classifier sees its window from the end effector: give its position with the window")
+            }
+            Self::BadEndEffector { axis, value } => write!(
+                f,
+                "end effector axis {axis}: {value} m is not finite or beyond the plausible ±{} m",
+                crate::PLAUSIBLE_LIMIT_M
+            ),
+        }
+    }
+}
+
+impl core::error::Error for ClassifyError {}

@@ -9,7 +9,8 @@
 //!  4      2     version (4), u16 LE; files of version 3 (the same layout without the note) are still
 //!               read, f32 files of versions 1 and 2 too, int8 files of those (no DC refinement, no row
 //!               shifts, int8 fc_in/fc_out) are not
-//!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier
+//!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier,
+//!               3 classifier of windows relative to the end effector (2's tensors; see [`ClassifierInput`])
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48
 //!               (the model's depth: 1 to 48),
@@ -40,7 +41,7 @@ use crate::dims::{
 use crate::element::Element;
 pub use crate::element::{MAX_ROW_SHIFT, Storage, TensorVisitor};
 use crate::linear::{Linear, Matrix};
-use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, PredictorWeights};
+use crate::weights::{Backbone, Block, ClassifierInput, ClassifierWeights, Head, Horizon, PredictorWeights};
 
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
@@ -76,8 +77,17 @@ pub enum ModelKind {
     Predictor = 0,
     /// siMLPe predictor, no intention embedding (126,504 parameters).
     PredictorNoIntention = 1,
-    /// Intention classifier (138,474 parameters).
+    /// Intention classifier (138,474 parameters), reading its window in the world frame.
     Classifier = 2,
+    /// Intention classifier reading its window relative to the end effector (the same tensors).
+    ClassifierEndEffector = 3,
+}
+
+impl ModelKind {
+    /// Whether the file holds a classifier (of either input frame).
+    pub const fn is_classifier(self) -> bool {
+        matches!(self, Self::Classifier | Self::ClassifierEndEffector)
+    }
 }
 
 /// A parsed and checked header.
@@ -260,6 +270,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         0 => ModelKind::Predictor,
         1 => ModelKind::PredictorNoIntention,
         2 => ModelKind::Classifier,
+        3 => ModelKind::ClassifierEndEffector,
         found => return Err(FormatError::UnknownKind { found }),
     };
     let storage = match storage_byte {
@@ -272,7 +283,7 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
     let mut depth = BLOCKS;
     for (&(field, expected), &bytes) in DIMS.iter().zip(dims) {
         let found = u16::from_le_bytes(bytes);
-        let one_shot = field == "frames_out" && kind != ModelKind::Classifier && usize::from(found) == ONE_SHOT_FRAMES;
+        let one_shot = field == "frames_out" && !kind.is_classifier() && usize::from(found) == ONE_SHOT_FRAMES;
         if one_shot {
             horizon = Horizon::OneShot;
         } else if field == "blocks" {
@@ -361,9 +372,11 @@ pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E
 /// As [`read_predictor`], `WrongKind` for a predictor file.
 pub fn read_classifier<E: Element>(bytes: &[u8], weights: &mut ClassifierWeights<E>) -> Result<Header, FormatError> {
     let header = read_header(bytes)?;
-    if header.kind != ModelKind::Classifier {
-        return Err(FormatError::WrongKind { wanted: "classifier", found: header.kind });
-    }
+    weights.input = match header.kind {
+        ModelKind::Classifier => ClassifierInput::World,
+        ModelKind::ClassifierEndEffector => ClassifierInput::EndEffector,
+        found => return Err(FormatError::WrongKind { wanted: "classifier", found }),
+    };
     check_storage::<E>(header.storage)?;
     weights.backbone.set_depth(header.depth);
     read_payload(bytes, &header, |reader| weights.visit(reader))?;
@@ -515,11 +528,19 @@ impl<E: Element> ClassifierWeights<E> {
     /// # Errors
     /// The visitor's.
     pub fn visit<V: TensorVisitor>(&mut self, v: &mut V) -> Result<(), V::Error> {
-        let Self { backbone, head: Head { hidden1, hidden2, logits } } = self;
+        let Self { backbone, head: Head { hidden1, hidden2, logits }, .. } = self;
         backbone.visit(v, |_| Ok(()))?;
         hidden1.visit(v)?;
         hidden2.visit(v)?;
         logits.visit(v)
+    }
+
+    /// The model kind this classifier is written as.
+    pub fn kind(&self) -> ModelKind {
+        match self.input {
+            ClassifierInput::World => ModelKind::Classifier,
+            ClassifierInput::EndEffector => ModelKind::ClassifierEndEffector,
+        }
     }
 }
 
@@ -618,7 +639,7 @@ mod write {
         pub fn to_weight_file_with_note(&self, note: &str) -> Vec<u8> {
             let mut copy = Box::new(self.clone());
             let payload = payload(note, |w| copy.visit(w));
-            file::<E>(ModelKind::Classifier, Horizon::Rollout, self.backbone.depth, &payload)
+            file::<E>(self.kind(), Horizon::Rollout, self.backbone.depth, &payload)
         }
     }
 }
@@ -727,6 +748,16 @@ mod tests {
         let mut back = Box::new(ClassifierWeights::<i8>::zeroed());
         assert_eq!(read_classifier(&bytes, &mut *back).unwrap().payload_len as usize, bytes.len() - HEADER_LEN);
         assert!(*back == *c);
+
+        // A classifier of the end effector's frame: kind 3, the same tensors.
+        c.input = ClassifierInput::EndEffector;
+        let relative = c.to_weight_file();
+        assert_eq!((relative[6], relative.len()), (ModelKind::ClassifierEndEffector as u8, bytes.len()));
+        let header = read_classifier(&relative, &mut *back).unwrap();
+        assert_eq!((header.kind, back.input), (ModelKind::ClassifierEndEffector, ClassifierInput::EndEffector));
+        assert!(*back == *c);
+        read_classifier(&bytes, &mut *back).unwrap();
+        assert_eq!(back.input, ClassifierInput::World, "the kind sets the input frame");
     }
 
     #[test]

@@ -18,7 +18,7 @@
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
 //! | [`backbone`] | DCT → fc_in → `depth` blocks (48 in the paper) → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
 //! | [`predictor`] | 10-frame forward, 25-frame rollout | `[10][27]`, `[25][27]` |
-//! | [`classifier`] | mean-pooled head, mode of 3 over a rollout | `[2]` logits |
+//! | [`classifier`] | mean-pooled head, mode of 3 over a rollout; the window seen from the end effector ([`ClassifierInput`]) | `[2]` logits |
 //! | [`verdict`] | hysteresis on the streamed verdict ([`verdict::VerdictFilter`]) | |
 //! | [`format`] | the weight file, its only parser | |
 //!
@@ -90,11 +90,11 @@ pub use classifier::{Classification, LabelledRollout};
 pub use dims::*;
 pub use element::Element;
 pub use element::Storage;
-pub use error::WindowError;
+pub use error::{ClassifyError, WindowError};
 pub use format::{FormatError, ModelKind};
 pub use linear::{Linear, Matrix};
 pub use predictor::RolloutScratch;
 pub use protocol::{ProtocolError, Session};
 pub use stream::{FrameStream, StreamConfig, StreamError};
-pub use weights::{Backbone, Block, ClassifierWeights, Head, Horizon, PredictorWeights};
+pub use weights::{Backbone, Block, ClassifierInput, ClassifierWeights, Head, Horizon, PredictorWeights};
 pub use window::{Intention, PLAUSIBLE_LIMIT_M, Window};

@@ -70,7 +70,7 @@ impl<E: Element> PredictorWeights<E> {
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; FRAMES_OUT] {
-        self.backbone.forward(frames, self.offset(intention), scratch);
+        self.backbone.forward(frames, &[0.0; 3], self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)
     }
 
@@ -81,7 +81,7 @@ impl<E: Element> PredictorWeights<E> {
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; ONE_SHOT_FRAMES] {
-        self.backbone.forward(frames, self.offset(intention), scratch);
+        self.backbone.forward(frames, &[0.0; 3], self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
     }
 

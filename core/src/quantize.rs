@@ -151,6 +151,7 @@ impl ClassifierWeights<f32> {
         ClassifierWeights {
             backbone: self.backbone.quantize(),
             head: Head { hidden1: hidden1.quantize(), hidden2: hidden2.quantize(), logits: logits.quantize() },
+            input: self.input,
         }
     }
 }

@@ -17,7 +17,7 @@
 //!   below half a period is absorbed (33/34 ms steps at 30 Hz insert nothing).
 //! * **A joint is observed** in a frame when its bit in `valid` is set (bit `j` = joint `j` of
 //!   [`JOINT_NAMES`](crate::JOINT_NAMES), [`ALL_JOINTS`] = 511) and its three coordinates are
-//!   finite and within ±[`PLAUSIBLE_LIMIT_M`]. Anything else is *missing* — not an error.
+//!   finite and within ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M). Anything else is *missing* — not an error.
 //! * **Bridging.** A missing joint holds its last observed value (causal: no look-ahead, so a
 //!   window is available the moment its last frame arrives). A *run* of consecutive slots in
 //!   which a joint is missing is *bridged* if it is at most `max_gap` slots long (default 5,
@@ -56,7 +56,7 @@ use core::fmt;
 
 use crate::dims::{FEATURES, FRAMES_IN, Frame, JOINTS};
 use crate::error::WindowError;
-use crate::window::{PLAUSIBLE_LIMIT_M, Window};
+use crate::window::{Window, check_values};
 
 /// The `valid` mask with every joint observed: bits 0..9.
 pub const ALL_JOINTS: u16 = (1 << JOINTS) - 1;
@@ -340,7 +340,7 @@ fn observed_joints(frame: &Frame, valid: u16) -> u16 {
     frame
         .chunks_exact(3)
         .enumerate()
-        .filter(|(_, xyz)| xyz.iter().all(|v| v.is_finite() && v.abs() <= PLAUSIBLE_LIMIT_M))
+        .filter(|(_, xyz)| check_values(xyz).is_ok())
         .fold(0, |mask, (joint, _)| mask | joint_bit(joint))
         & valid
 }
@@ -520,7 +520,7 @@ mod tests {
         let mut stream = stream_of(49);
         let mut f = frame(49);
         f[0] = f32::INFINITY; // nose
-        f[3 * RIGHT_WRIST + 2] = -(PLAUSIBLE_LIMIT_M + 0.5);
+        f[3 * RIGHT_WRIST + 2] = -(crate::PLAUSIBLE_LIMIT_M + 0.5);
         let pushed = stream.push(ts(49), &f, ALL_JOINTS).unwrap();
         assert_eq!(pushed.observed, ALL_JOINTS & !joint_bit(0) & !joint_bit(RIGHT_WRIST));
         let last = stream.window().unwrap().frames()[49];

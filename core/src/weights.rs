@@ -97,6 +97,21 @@ pub struct Head<E: Element> {
     pub logits: Linear<E, HEAD_HIDDEN2, INTENTIONS>,
 }
 
+/// The frame of reference a classifier reads its window in.
+///
+/// A robot knows where its own end effector is. Relative to it, "the person's hand is at the
+/// gripper" and "the person walks off with the object" look the same wherever the handover
+/// happens in the room, which the world frame's absolute positions do not show.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ClassifierInput {
+    /// The tracker's frame, as the window comes (the paper's classifier).
+    World,
+    /// Every joint minus the robot's end effector at the window's last frame (one `[3]` offset
+    /// for the whole window; the classifier needs that position with each window).
+    EndEffector,
+}
+
 /// The intention classifier: backbone (no embedding) + head.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClassifierWeights<E: Element> {
@@ -104,6 +119,8 @@ pub struct ClassifierWeights<E: Element> {
     pub backbone: Backbone<E>,
     /// The head on the mean of DCT rows 0..10 of fc_out's output.
     pub head: Head<E>,
+    /// The frame it reads its window in (the weight file's model kind).
+    pub input: ClassifierInput,
 }
 
 impl<E: Element> Block<E> {
@@ -200,11 +217,12 @@ impl<E: Element> Head<E> {
 }
 
 impl<E: Element> ClassifierWeights<E> {
-    /// A zero classifier.
+    /// A zero classifier of the world frame.
     pub fn zeroed() -> Self {
         Self {
             backbone: Backbone::zeroed(),
             head: Head { hidden1: Linear::zeroed(), hidden2: Linear::zeroed(), logits: Linear::zeroed() },
+            input: ClassifierInput::World,
         }
     }
 

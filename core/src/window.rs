@@ -40,7 +40,7 @@ impl Window {
     /// [`Window::new`]'s check, in place.
     pub(crate) fn check(&self) -> Result<(), WindowError> {
         for (frame, values) in self.frames.iter().enumerate() {
-            check_frame(values).map_err(|(feature, value)| WindowError::at(frame, feature, value))?;
+            check_values(values).map_err(|(feature, value)| WindowError::at(frame, feature, value))?;
         }
         Ok(())
     }
@@ -66,10 +66,11 @@ impl Window {
     }
 }
 
-/// Returns the first non-finite or implausible `(feature, value)` of a frame.
-pub(crate) fn check_frame(frame: &Frame) -> Result<(), (usize, f32)> {
-    match frame.iter().position(|v| !v.is_finite() || v.abs() > PLAUSIBLE_LIMIT_M) {
-        Some(feature) => Err((feature, frame.get(feature).copied().unwrap_or(f32::NAN))),
+/// Returns the first non-finite or implausible `(index, value)` of `values`: a frame's 27
+/// coordinates, a joint's or the end effector's 3.
+pub(crate) fn check_values(values: &[f32]) -> Result<(), (usize, f32)> {
+    match values.iter().position(|v| !v.is_finite() || v.abs() > PLAUSIBLE_LIMIT_M) {
+        Some(index) => Err((index, values.get(index).copied().unwrap_or(f32::NAN))),
         None => Ok(()),
     }
 }

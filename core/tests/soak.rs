@@ -31,8 +31,8 @@ use intentmotion_core::protocol::{
 };
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
 use intentmotion_core::{
-    ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Frame, Intention, JOINTS, PredictorWeights, ROLLOUT_FRAMES,
-    RolloutScratch, Scratch,
+    ClassifierInput, ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Frame, Intention, JOINTS, PredictorWeights,
+    ROLLOUT_FRAMES, RolloutScratch, Scratch,
 };
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
@@ -160,6 +160,8 @@ struct Counts {
     not_ready: u64,
     predictions: u64,
     recoveries: u64,
+    without_ee: u64,
+    no_ee_commands: u64,
 }
 
 /// Resident anonymous memory (heap and stack; `RssAnon` in `/proc/self/status`), kB. Not the
@@ -194,6 +196,8 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
     predictor.visit(&mut Fill(&mut rng)).unwrap();
     let mut classifier = Box::new(ClassifierWeights::<f32>::zeroed());
     classifier.visit(&mut Fill(&mut rng)).unwrap();
+    // It sees each window from the robot's end effector, which most frames carry.
+    classifier.input = ClassifierInput::EndEffector;
     let config = StreamConfig::DEFAULT;
     let mut session = Box::new(Session::new(&*predictor, &*classifier, config));
     let mut reference = Box::new(FrameStream::new(config));
@@ -213,6 +217,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
     let mut k: u64 = 0; // the person's clock, in frames
     let mut torn_pending = false;
     let mut was_ready = false;
+    let mut reference_ee: Option<[f32; 3]> = None; // the last accepted frame's end effector
     let rss_before = resident_kb();
     let started = Instant::now();
     let mut command_time = Duration::ZERO;
@@ -272,9 +277,17 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
             }
         }
         if valid == ALL_JOINTS && rng.chance(0.5) {
-            write!(line, "]}}").unwrap();
+            write!(line, "]").unwrap();
         } else {
-            write!(line, r#"],"valid":{valid}}}"#).unwrap();
+            write!(line, r#"],"valid":{valid}"#).unwrap();
+        }
+        let ee = rng.chance(0.98).then(|| [rng.symmetric(2.0), rng.symmetric(2.0), 1.0 + rng.unit()]);
+        match ee {
+            Some([x, y, z]) => write!(line, r#","ee":[{x},{y},{z}]}}"#).unwrap(),
+            None => {
+                write!(line, "}}").unwrap();
+                counts.without_ee += 1;
+            }
         }
         if nan {
             counts.nan_tokens += 1;
@@ -313,6 +326,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
             let pushed = reference.push(timestamp, &joints, valid);
             if pushed.is_ok() {
                 counts.accepted_frames += 1;
+                reference_ee = ee;
             } else {
                 assert!(back || bad_mask, "frame {n}: the reference rejected a good frame: {pushed:?}");
             }
@@ -353,8 +367,12 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                 Ok(window) => {
                     counts.predictions += 1;
                     let s = &mut *scratch;
+                    let classified = classifier.classify(&window, reference_ee, &mut forward);
                     if kind == 4 {
-                        expect_reply(&Ok(Response::Classification(classifier.classify(&window, &mut forward))))
+                        expect_reply(&classified.map(Response::Classification).map_err(ProtocolError::Classify))
+                    } else if let (None, Err(error)) = (intention, classified) {
+                        counts.no_ee_commands += 1;
+                        expect_reply(&Err(ProtocolError::Classify(error)))
                     } else {
                         let mut frames = [[0.0; FEATURES]; ROLLOUT_FRAMES];
                         let chosen = match (intention, rollout) {
@@ -363,12 +381,12 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                                 i
                             }
                             (None, true) => {
-                                let i = classifier.classify(&window, &mut forward).intention;
+                                let i = classified.unwrap().intention;
                                 frames = predictor.rollout(&window, i, s);
                                 i
                             }
                             (given, false) => {
-                                let i = given.unwrap_or_else(|| classifier.classify(&window, &mut forward).intention);
+                                let i = given.unwrap_or_else(|| classified.unwrap().intention);
                                 frames[..FRAMES_OUT].copy_from_slice(&predictor.forward(&window, i, &mut forward));
                                 i
                             }
@@ -391,6 +409,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
             line.clear();
             writeln!(line, "{{\"cmd\":\"reset\"}}").unwrap();
             reference.reset();
+            reference_ee = None;
             feed(
                 &mut session,
                 &mut lines,

@@ -11,6 +11,8 @@ pub struct Case {
     pub name: &'static str,
     /// `[50][27]` input.
     pub window: &'static [Bits; FRAMES_IN],
+    /// `[3]`: the robot's end effector at the window's last frame.
+    pub end_effector: [u32; 3],
     /// `[intention][10][27]`: predictor forward.
     pub forward: [&'static [Bits; FRAMES_OUT]; INTENTIONS],
     /// `[intention][25][27]`: predictor rollout.

@@ -141,10 +141,15 @@ fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout
         let (i, got) = (intention.label(), PREDICTOR.rollout(&window, intention, rollout));
         report.frames(format_args!("{name}: rollout, intention {i}"), &got, case.rollout[i]);
     }
-    let class = CLASSIFIER.classify(&window, scratch);
+    let ee = Some(case.end_effector.map(f32::from_bits));
+    let (Ok(class), Ok(labelled)) =
+        (CLASSIFIER.classify(&window, ee, scratch), CLASSIFIER.rollout_with(&PREDICTOR, &window, ee, rollout))
+    else {
+        report.check(format_args!("{name}: the classifier classifies the window"), false);
+        return;
+    };
     let ok = class.logits.map(f32::to_bits) == case.logits && class.intention.label() == case.class;
     report.check(format_args!("{name}: classifier logits and class"), ok);
-    let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, rollout);
     report.frames(format_args!("{name}: pipeline frames"), &labelled.frames, case.pipeline);
     let steps_ok = labelled.steps.iter().zip(&case.pipeline_logits).all(|(s, w)| s.logits.map(f32::to_bits) == *w);
     let ok = steps_ok && labelled.intention.label() == case.pipeline_intention;
@@ -204,7 +209,8 @@ fn is_error(text: &[u8], code: &str) -> bool {
 fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mut [u8; REPLY_CAPACITY]) {
     let Some(window) = window_of(CASES[1].window) else { return };
     let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, scratch));
-    let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, scratch));
+    let ee = Some(CASES[1].end_effector.map(f32::from_bits));
+    let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, ee, scratch));
     let pipeline = br#"{"cmd":"predict","frames":25}"#;
     let (_, line) = measure::peak_stack(|| session.handle_line(pipeline, reply));
     say!(
@@ -222,7 +228,9 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
         REPLY_CAPACITY
     );
     measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, scratch));
-    measure::counted(|| CLASSIFIER.classify(black_box(&window), scratch));
+    if measure::counted(|| CLASSIFIER.classify(black_box(&window), black_box(ee), scratch)).is_err() {
+        say!("FAIL the measured classifier needs an end effector it was not given");
+    }
     if measure::counted(|| session.handle_line(black_box(pipeline), reply)).is_err() {
         say!("FAIL the measured pipeline reply did not fit its buffer");
     }

@@ -88,6 +88,9 @@ fn seeds() -> Seeds {
         "{\"cmd\":\"predict\",\"horizons\":[11],\"frames\":10}",
         "{\"cmd\":\"classify\",\"decimals\":2}",
         "{\"cmd\":\"predict\",\"unit\":\"km\"}",
+        "{\"t\":1700,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],\"ee\":[0.5,-1,1.2]}",
+        "{\"t\":1701,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],\"ee\":[0.5,30]}",
+        "{\"cmd\":\"classify\",\"ee\":[0,0,1]}",
     ];
     seeds.push(("bad-lines".into(), format!("\x01{}\n", bad.join("\r\n")).into_bytes()));
     // Checksummed lines (`*hhhhhhhh`): right, wrong, upper-case, and a checksum on a bad line.
@@ -178,7 +181,7 @@ fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
         Err(error) => return reply_of(&Err(error)),
     };
     match request {
-        Request::Frame { timestamp, joints, valid } => {
+        Request::Frame { timestamp, joints, valid, .. } => {
             reply_of(&shadow.push(timestamp, &joints, valid).map(Response::Frame).map_err(ProtocolError::Stream))
         }
         Request::Reset => {
@@ -246,7 +249,7 @@ fuzz_target!(init: install_seeds(seeds), |data: &[u8]| {
     if mode & 1 != 0 {
         for k in 0..FRAMES_IN {
             let t = 33 * k as u64;
-            let request = Request::Frame { timestamp: t, joints: skeleton(k), valid: ALL_JOINTS };
+            let request = Request::Frame { timestamp: t, joints: skeleton(k), valid: ALL_JOINTS, end_effector: None };
             session.execute(request).expect("a valid frame is accepted");
             shadow.push(t, &skeleton(k), ALL_JOINTS).expect("a valid frame is accepted");
         }

@@ -19,7 +19,7 @@
 
 use std::sync::{Mutex, OnceLock};
 
-use intentmotion_core::format::{self, HEADER_LEN, Header, ModelKind, Storage};
+use intentmotion_core::format::{self, HEADER_LEN, Header, Storage};
 use intentmotion_core::{ClassifierWeights, PredictorWeights, codegen};
 use intentmotion_fuzz::{Seeds, install_seeds, random_classifier, random_predictor};
 use libfuzzer_sys::fuzz_target;
@@ -173,7 +173,7 @@ fn check(file: &[u8]) {
         let (want_storage, classifier) =
             [(Storage::F32, false), (Storage::Int8, false), (Storage::F32, true), (Storage::Int8, true)][i];
         assert_eq!(h.storage, want_storage);
-        assert_eq!(h.kind == ModelKind::Classifier, classifier);
+        assert_eq!(h.kind.is_classifier(), classifier);
         // A file of an older version writes back as the current one: the same tensors.
         let tensors = |f: &[u8]| format::read_header(f).map(|h| f[h.tensors_start()..].to_vec());
         let same = if h.version == format::VERSION { written == file } else { tensors(&written) == tensors(file) };

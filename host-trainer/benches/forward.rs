@@ -51,7 +51,9 @@ fn bench(c: &mut Criterion) {
     c.bench_function("core predictor rollout25", |b| {
         b.iter(|| predictor.rollout(black_box(&window), Intention::Collaborative, &mut rollout))
     });
-    c.bench_function("core classifier forward", |b| b.iter(|| classifier.classify(black_box(&window), &mut scratch)));
+    c.bench_function("core classifier forward", |b| {
+        b.iter(|| classifier.classify(black_box(&window), black_box(Some([0.5, -1.0, 1.0])), &mut scratch))
+    });
 
     // Streaming: one JSON frame line in, then a 10-frame predict command, through the UART session.
     let mut session = Box::new(Session::new(&predictor, &classifier, StreamConfig::DEFAULT));

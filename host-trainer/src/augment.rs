@@ -61,12 +61,12 @@ impl FloorMove {
         Self { cos: yaw.cos(), sin: yaw.sin(), shift }
     }
 
-    /// Moves `frames` (a window, `[frame][27]`) and `end_effector` (x, y, z) in place, turning
-    /// about the pelvis of the window's last observed frame (frame 49).
-    pub fn apply(&self, frames: &mut [[f32; FEATURES]], end_effector: &mut [f32; 3]) {
+    /// Moves `frames` (a window, `[frame][27]`) and the points `others` (x, y, z each: the end
+    /// effector) in place, turning about the pelvis of the window's last observed frame (frame 49).
+    pub fn apply(&self, frames: &mut [[f32; FEATURES]], others: &mut [f32]) {
         let Some(last) = frames.get(FRAMES_IN - 1).or(frames.last()) else { return };
         let pivot = [0, 1].map(|axis| HIPS.iter().map(|&j| last[3 * j + axis]).sum::<f32>() / HIPS.len() as f32);
-        self.apply_about(pivot, frames, end_effector.as_mut_slice());
+        self.apply_about(pivot, frames, others);
     }
 
     /// Moves `frames` and the points `others` (x, y, z each) in place, turning about `pivot` (x, y).

@@ -12,8 +12,8 @@
 use std::fmt;
 
 use intentmotion_core::{
-    ClassifierWeights, Element, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Scratch, Window,
-    WindowError,
+    ClassifierWeights, ClassifyError, Element, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Scratch,
+    Window, WindowError,
 };
 
 use crate::data::{Trial, WindowSpec, Windows, windows};
@@ -122,6 +122,15 @@ pub enum EvalError {
         /// What is wrong.
         error: WindowError,
     },
+    /// The classifier could not classify a window (its end effector is not a plausible point).
+    Classify {
+        /// The trial.
+        trial: String,
+        /// The window's first frame.
+        start: usize,
+        /// What is wrong.
+        error: ClassifyError,
+    },
 }
 
 impl fmt::Display for EvalError {
@@ -133,6 +142,7 @@ impl fmt::Display for EvalError {
                 write!(f, "a classifier every {every} frames needs windows 1 frame apart (--stride 1), not {stride}")
             }
             Self::BadWindow { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
+            Self::Classify { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
         }
     }
 }
@@ -235,12 +245,30 @@ fn evaluate_windows<E: Element>(
     })
 }
 
+/// Window `i`'s trial name and first frame, as its errors name it.
+fn place(trials: &[Trial], w: &Windows, i: usize) -> (String, usize) {
+    (trials.get(w.trial_indices()[i]).map(|t| t.name.clone()).unwrap_or_default(), w.starts()[i])
+}
+
 /// The model input of window `i`, or an error naming it.
 fn window(trials: &[Trial], w: &Windows, i: usize) -> Result<Window, EvalError> {
-    Window::from_flat(w.input(i).as_flattened()).map_err(|error| EvalError::BadWindow {
-        trial: trials.get(w.trial_indices()[i]).map(|t| t.name.clone()).unwrap_or_default(),
-        start: w.starts()[i],
-        error,
+    Window::from_flat(w.input(i).as_flattened()).map_err(|error| {
+        let (trial, start) = place(trials, w, i);
+        EvalError::BadWindow { trial, start, error }
+    })
+}
+
+/// The end effector at window `i`'s last input frame: the point a classifier of the end
+/// effector's frame sees it from.
+fn end_effector(w: &Windows, i: usize) -> Option<[f32; 3]> {
+    w.input_end_effectors().get(i).copied()
+}
+
+/// `result`, or an error naming window `i`.
+fn named<T>(trials: &[Trial], w: &Windows, i: usize, result: Result<T, ClassifyError>) -> Result<T, EvalError> {
+    result.map_err(|error| {
+        let (trial, start) = place(trials, w, i);
+        EvalError::Classify { trial, start, error }
     })
 }
 
@@ -274,20 +302,22 @@ fn evaluate_range<E: Element>(
             sums.true_intention.add(&p.rollout(&win, intention_of(label), &mut scratch), truth, hand);
         }
         if let Some(c) = models.classifier {
+            let ee = end_effector(w, i);
             let labelled = match models.predictor {
                 Some(p) => {
-                    let labelled = c.rollout_with(p, &win, &mut scratch);
+                    let labelled = named(trials, w, i, c.rollout_with(p, &win, ee, &mut scratch))?;
                     sums.classifier_intention.add(&labelled.frames, truth, hand);
                     labelled
                 }
-                None => c.self_rollout(&win, &mut scratch),
+                None => named(trials, w, i, c.self_rollout(&win, ee, &mut scratch))?,
             };
             let [mut observed, ..] = labelled.steps;
             // With a cadence, the label of the window `start % every` frames earlier, in the
             // same trial (windows of a trial are consecutive, one frame apart).
             let held = w.starts()[i] % every;
             if held > 0 {
-                observed = c.classify(&window(trials, w, i - held)?, &mut forward);
+                let earlier = c.classify(&window(trials, w, i - held)?, end_effector(w, i - held), &mut forward);
+                observed = named(trials, w, i - held, earlier)?;
             }
             sums.observed_confusion.add(usize::from(label), observed.intention.label());
             sums.rollout_confusion.add(usize::from(label), labelled.intention.label());
@@ -347,7 +377,7 @@ mod tests {
         let w = windows(&trials, WindowSpec::EVAL);
         let mut scratch = Box::new(Scratch::new());
         let margin = |c: &ClassifierWeights<f32>, i: usize, s: &mut Scratch| {
-            let logits = c.classify(&window(&trials, &w, i).unwrap(), s).logits;
+            let logits = c.classify(&window(&trials, &w, i).unwrap(), None, s).unwrap().logits;
             logits[1] - logits[0]
         };
         // Centre the decision on the trial's windows, so that the label changes within it.
@@ -355,10 +385,12 @@ mod tests {
         margins.sort_by(f32::total_cmp);
         classifier.head.logits.bias[1] -= margins[margins.len() / 2];
         let (mut held, mut own) = ([[0usize; 2]; 2], [[0usize; 2]; 2]);
-        let first = classifier.classify(&window(&trials, &w, 0).unwrap(), &mut scratch).intention.label();
+        let first =
+            classifier.classify(&window(&trials, &w, 0).unwrap(), None, &mut scratch).unwrap().intention.label();
         for i in 0..w.len() {
             let label = usize::from(w.intentions()[i]);
-            own[label][classifier.classify(&window(&trials, &w, i).unwrap(), &mut scratch).intention.label()] += 1;
+            let class = classifier.classify(&window(&trials, &w, i).unwrap(), None, &mut scratch).unwrap();
+            own[label][class.intention.label()] += 1;
             held[label][first] += 1;
         }
         assert_ne!(own, held, "the label must change within the trial");

@@ -88,17 +88,19 @@ pub struct TimingReport {
 /// `FRAMES_IN − 1 + k` at index `k`.
 ///
 /// # Errors
-/// A window that is not a valid model input (the window's last frame and the error).
+/// A window that is not a valid model input, or that the classifier cannot classify (the
+/// window's last frame and the error).
 pub fn raw_verdicts<E: Element>(
     trial: &Trial,
     classifier: &ClassifierWeights<E>,
     scratch: &mut Scratch,
-) -> Result<Vec<Intention>, (usize, intentmotion_core::WindowError)> {
+) -> Result<Vec<Intention>, (usize, String)> {
     (FRAMES_IN - 1..trial.len())
         .map(|end| {
             let frames = &trial.frames[end + 1 - FRAMES_IN..=end];
-            let window = Window::from_flat(frames.as_flattened()).map_err(|e| (end, e))?;
-            Ok(classifier.classify(&window, scratch).intention)
+            let window = Window::from_flat(frames.as_flattened()).map_err(|e| (end, e.to_string()))?;
+            let ee = trial.end_effector.get(end).copied();
+            Ok(classifier.classify(&window, ee, scratch).map_err(|e| (end, e.to_string()))?.intention)
         })
         .collect()
 }

@@ -14,7 +14,9 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use indicatif::{ProgressBar, ProgressStyle};
-use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Horizon, INTENTIONS, PredictorWeights};
+use intentmotion_core::{
+    ClassifierInput, ClassifierWeights, FEATURES, FRAMES_IN, Horizon, INTENTIONS, PredictorWeights,
+};
 use rand::Rng;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -78,6 +80,9 @@ pub struct TrainConfig {
     pub end_effector: EndEffectorFrame,
     /// Classifier only: cross-entropy class weights.
     pub class_weighting: ClassWeighting,
+    /// Classifier only: the frame it sees its windows in (the world, or the end effector at each
+    /// window's last input frame).
+    pub classifier_input: ClassifierInput,
     /// Threads: each computes the loss and gradients of one shard of the batch (the weights
     /// depend on this number only through f32 rounding of the gradient sum).
     pub threads: usize,
@@ -99,7 +104,11 @@ impl TrainConfig {
     /// its class weights instead of what only a predictor uses (`L_c`'s end effector, the horizon).
     pub fn summary(&self, classifier: bool) -> String {
         let head = if classifier {
-            format!("losses {} + cross-entropy (class weights {:?})", self.losses, self.class_weighting)
+            let input = match self.classifier_input {
+                ClassifierInput::World => "world",
+                ClassifierInput::EndEffector => "end-effector",
+            };
+            format!("losses {} + cross-entropy (class weights {:?}); input {input}", self.losses, self.class_weighting)
         } else {
             let ee = match self.end_effector {
                 EndEffectorFrame::LastTarget => "last target",
@@ -143,6 +152,7 @@ impl Default for TrainConfig {
             losses: LossConfig::FULL,
             end_effector: EndEffectorFrame::LastTarget,
             class_weighting: ClassWeighting::None,
+            classifier_input: ClassifierInput::World,
             threads: 2,
             horizon: Horizon::Rollout,
             blocks: intentmotion_core::BLOCKS,
@@ -569,14 +579,17 @@ struct HostBatch {
     labels: Vec<u32>,
 }
 
-/// The batch of windows `indices`, each reversed where `reversed` says and moved by its `moves`
-/// entry (`moves` empty: none is moved).
+/// The batch of windows `indices`, each reversed where `reversed` says, moved by its `moves`
+/// entry (`moves` empty: none is moved) and, if `relative`, seen from the end effector at its
+/// last input frame (after the reversal and the move; every joint and the end effector minus
+/// it: a classifier of [`ClassifierInput::EndEffector`]).
 fn host_batch(
     windows: &Windows,
     indices: &[usize],
     reversed: &[bool],
     moves: &[FloorMove],
     ee: EndEffectorFrame,
+    relative: bool,
 ) -> HostBatch {
     let (n, target_frames) = (indices.len(), windows.spec().target);
     let mut b = HostBatch {
@@ -593,23 +606,28 @@ fn host_batch(
     let mut moved = Vec::new();
     for (k, (&i, &reverse)) in indices.iter().zip(reversed).enumerate() {
         let mut frames = windows.frames(i); // 50 + H frames, reversed as a whole
-        let mut effector = effectors[i];
+        let last_input = if reverse { windows.reversed_input_end_effectors() } else { windows.input_end_effectors() };
+        // `points[1]`, the origin, exists and moves with the window only if `relative`.
+        let mut points = [effectors[i], last_input[i]];
+        let used = if relative { &mut points[..] } else { &mut points[..1] };
         if let Some(m) = moves.get(k) {
             moved.clear();
             moved.extend_from_slice(frames);
-            m.apply(&mut moved, &mut effector);
+            m.apply(&mut moved, used.as_flattened_mut());
             frames = &moved;
         }
+        // Subtracting a zero origin is exact: without `relative` the batch is the window as it is.
+        let [effector, origin] = if relative { points } else { [points[0], [0.0; 3]] };
         let mut push = |k: usize, frame: &[f32; FEATURES]| {
             let dst = if k < FRAMES_IN { &mut b.inputs } else { &mut b.targets };
-            dst.extend_from_slice(frame);
+            dst.extend(frame.iter().zip(origin.iter().cycle()).map(|(v, o)| v - o));
         };
         if reverse {
             frames.iter().rev().enumerate().for_each(|(k, f)| push(k, f));
         } else {
             frames.iter().enumerate().for_each(|(k, f)| push(k, f));
         }
-        b.end_effector.extend_from_slice(&effector);
+        b.end_effector.extend(effector.iter().zip(&origin).map(|(v, o)| v - o));
         b.labels.push(u32::from(windows.intentions()[i]));
     }
     b
@@ -652,7 +670,8 @@ type ShardResult = (Vec<(&'static str, f32)>, Vec<Option<Vec<f32>>>);
 /// Forward and backward pass of one shard of a batch.
 fn shard_step(net: &Net, cfg: &TrainConfig, windows: &Windows, shard: Shard<'_>) -> candle_core::Result<ShardResult> {
     let dev = Device::Cpu;
-    let host = host_batch(windows, shard.indices, shard.reversed, shard.moves, cfg.end_effector);
+    let relative = matches!(net, Net::Classifier(_)) && cfg.classifier_input == ClassifierInput::EndEffector;
+    let host = host_batch(windows, shard.indices, shard.reversed, shard.moves, cfg.end_effector, relative);
     let inputs = Tensor::from_slice(&host.inputs, (shard.indices.len(), FRAMES_IN, FEATURES), &dev)?;
     let terms = net.terms(&cfg.losses, &inputs, &targets(&host, shard.weights, shard.norm, &dev)?)?;
     let values = terms.iter().map(|(n, t)| Ok((*n, t.to_scalar::<f32>()?))).collect::<candle_core::Result<Vec<_>>>()?;
@@ -926,5 +945,76 @@ pub fn train_classifier(
     }
     let model = classifier_model(cfg.seed, cfg.blocks, init)?;
     let history = train(&Net::Classifier(model.clone()), &windows, cfg, order, quiet)?;
-    Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
+    let mut weights = model.to_weights()?;
+    weights.input = cfg.classifier_input;
+    Ok(Trained { weights, history, windows: windows.len() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::synthetic::{SyntheticConfig, generate};
+
+    /// Without origins a batch is its windows as they are, bit for bit; with them (a classifier of
+    /// the end effector's frame) every joint and the end effector are seen from the window's own
+    /// end effector at its last input frame.
+    #[test]
+    fn a_batch_is_seen_from_its_origins() {
+        let trials = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() }).trials;
+        let windows = crate::data::windows(&trials, WindowSpec::TRAIN);
+        let (indices, reversed) = ([0usize, 7], [false, false]);
+        let ee = EndEffectorFrame::LastInput;
+        let world = host_batch(&windows, &indices, &reversed, &[], ee, false);
+        let origins = windows.input_end_effectors();
+        let seen = host_batch(&windows, &indices, &reversed, &[], ee, true);
+        let input: Vec<f32> =
+            indices.iter().flat_map(|&i| windows.frames(i)[..FRAMES_IN].as_flattened().to_vec()).collect();
+        assert_eq!(world.inputs, input);
+        for (k, &i) in indices.iter().enumerate() {
+            let origin = origins[i];
+            let frames = &seen.inputs[k * FRAMES_IN * FEATURES..(k + 1) * FRAMES_IN * FEATURES];
+            for (n, (&v, &w)) in frames.iter().zip(&world.inputs[k * FRAMES_IN * FEATURES..]).enumerate() {
+                assert_eq!(v, w - origin[n % 3]);
+            }
+            // The window's own end effector, seen from itself, is the origin.
+            assert_eq!(&seen.end_effector[3 * k..3 * k + 3], &[0.0; 3]);
+        }
+    }
+
+    /// A window reversed in time is seen from the end effector of its new last input frame, the
+    /// original frame `span − 50`, as `core` sees what it is given.
+    #[test]
+    fn a_reversed_window_is_seen_from_its_own_last_input_frame() {
+        let mut trials = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() }).trials;
+        for (t, e) in trials[0].end_effector.iter_mut().enumerate() {
+            e[0] += 0.01 * t as f32; // a robot hand that moves
+        }
+        let windows = crate::data::windows(&trials, WindowSpec::TRAIN);
+        let (forward, backward) = (windows.input_end_effectors(), windows.reversed_input_end_effectors());
+        let i = (0..windows.len()).find(|&i| forward[i] != backward[i]).expect("an end effector that moves");
+        let ee = EndEffectorFrame::LastInput;
+        let world = host_batch(&windows, &[i], &[true], &[], ee, false);
+        let seen = host_batch(&windows, &[i], &[true], &[], ee, true);
+        let origin = trials[0].end_effector[windows.starts()[i] + WindowSpec::TRAIN.span() - FRAMES_IN];
+        assert_eq!(backward[i], origin);
+        for (n, (&v, &w)) in seen.inputs.iter().zip(&world.inputs).enumerate() {
+            assert_eq!(v, w - origin[n % 3]);
+        }
+    }
+
+    /// Without the end effector's frame a moved window is exactly the move of the window: the
+    /// origin is neither moved nor subtracted.
+    #[test]
+    fn a_moved_window_is_only_moved() {
+        let trials = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() }).trials;
+        let windows = crate::data::windows(&trials, WindowSpec::TRAIN);
+        let m = FloorMove::new(25.0, [0.4, -0.3]);
+        let b = host_batch(&windows, &[5], &[false], &[m], EndEffectorFrame::LastTarget, false);
+        let mut frames = windows.frames(5).to_vec();
+        let mut effector = windows.end_effectors()[5];
+        m.apply(&mut frames, &mut effector);
+        assert_eq!(b.inputs, frames[..FRAMES_IN].as_flattened());
+        assert_eq!(b.targets, frames[FRAMES_IN..].as_flattened());
+        assert_eq!(b.end_effector, effector);
+    }
 }

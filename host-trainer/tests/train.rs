@@ -138,7 +138,7 @@ fn check_classifier_forward(depth: usize) {
     let mut scratch = Box::new(Scratch::new());
     let (mut core_logits, mut core_motion) = (Vec::new(), Vec::new());
     for w in &inputs {
-        let (class, frames) = weights.classify_with_motion(w, &mut scratch);
+        let (class, frames) = weights.classify_with_motion(w, None, &mut scratch).unwrap();
         core_logits.extend(class.logits);
         core_motion.extend(frames.as_flattened());
     }

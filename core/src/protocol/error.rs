@@ -3,6 +3,7 @@
 use core::fmt;
 
 use crate::dims::FEATURES;
+use crate::error::ClassifyError;
 use crate::stream::StreamError;
 
 /// Why a line was rejected. See the [protocol module docs](super) for the codes.
@@ -58,6 +59,9 @@ pub enum ProtocolError {
     },
     /// The stream rejected the frame, or has no window yet.
     Stream(StreamError),
+    /// The classifier could not classify the window (it needs the end effector: `"ee"` in the
+    /// last frame).
+    Classify(ClassifyError),
 }
 
 impl ProtocolError {
@@ -78,6 +82,8 @@ impl ProtocolError {
             Self::Stream(StreamError::OutOfOrder { .. }) => "out_of_order",
             Self::Stream(StreamError::InvalidMask { .. }) => "bad_mask",
             Self::Stream(StreamError::Invalid(_)) => "invalid_window",
+            Self::Classify(ClassifyError::NoEndEffector) => "no_end_effector",
+            Self::Classify(ClassifyError::BadEndEffector { .. }) => "bad_end_effector",
         }
     }
 }
@@ -88,13 +94,19 @@ impl From<StreamError> for ProtocolError {
     }
 }
 
+impl From<ClassifyError> for ProtocolError {
+    fn from(error: ClassifyError) -> Self {
+        Self::Classify(error)
+    }
+}
+
 impl fmt::Display for ProtocolError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::LineTooLong { limit } => write!(f, "line longer than {limit} bytes, dropped"),
             Self::Malformed(error) => write!(f, "not a message: {error}"),
             Self::UnknownField => f.write_str(
-                "unknown field; the fields are t, joints, valid, cmd, intention, frames, select, horizons, decimals, unit",
+                "unknown field; the fields are t, joints, valid, ee, cmd, intention, frames, select, horizons, decimals, unit",
             ),
             Self::DuplicateField { field } => write!(f, "field {field} given twice"),
             Self::MissingField { field } => write!(f, "a frame needs field {field}"),
@@ -108,6 +120,10 @@ impl fmt::Display for ProtocolError {
                 write!(f, "checksum {sent:08x} is not the line's CRC-32, {computed:08x}")
             }
             Self::Stream(error) => fmt::Display::fmt(error, f),
+            Self::Classify(ClassifyError::NoEndEffector) => {
+                f.write_str("the classifier sees the window from the end effector: send \"ee\":[x,y,z] with each frame")
+            }
+            Self::Classify(error) => fmt::Display::fmt(error, f),
         }
     }
 }

@@ -8,7 +8,7 @@ use serde::de::{self as serde_de, Deserialize, DeserializeSeed, Deserializer, Ma
 use super::{ProtocolError, ReplyFormat};
 use crate::dims::{FEATURES, Frame, ROLLOUT_FRAMES};
 use crate::stream::ALL_JOINTS;
-use crate::window::Intention;
+use crate::window::{Intention, check_values};
 
 /// One parsed request line.
 #[derive(Clone, Debug, PartialEq)]
@@ -21,6 +21,8 @@ pub enum Request {
         joints: Frame,
         /// Tracked joints, bit `j` = joint `j`.
         valid: u16,
+        /// The robot's end effector in this frame (metres, the joints' frame), if sent.
+        end_effector: Option<[f32; 3]>,
     },
     /// A command that reads the current window.
     Query(Query),
@@ -59,8 +61,9 @@ impl Request {
 #[derive(Default)]
 struct Message<'a> {
     t: Option<u64>,
-    joints: Option<Joints>,
+    joints: Option<Numbers<FEATURES>>,
     valid: Option<u16>,
+    ee: Option<Numbers<FEATURES>>,
     cmd: Option<&'a str>,
     intention: Option<u64>,
     frames: Option<u64>,
@@ -80,8 +83,12 @@ impl Message<'_> {
         if let Some(field) = self.duplicate {
             return Err(ProtocolError::DuplicateField { field });
         }
-        let frame_fields =
-            [("t", self.t.is_some()), ("joints", self.joints.is_some()), ("valid", self.valid.is_some())];
+        let frame_fields = [
+            ("t", self.t.is_some()),
+            ("joints", self.joints.is_some()),
+            ("valid", self.valid.is_some()),
+            ("ee", self.ee.is_some()),
+        ];
         let predict_fields = [
             ("intention", self.intention.is_some()),
             ("frames", self.frames.is_some()),
@@ -94,7 +101,8 @@ impl Message<'_> {
             reject_present(&predict_fields)?;
             let timestamp = self.t.ok_or(ProtocolError::MissingField { field: "t" })?;
             let joints = self.joints.ok_or(ProtocolError::MissingField { field: "joints" })?.checked()?;
-            return Ok(Request::Frame { timestamp, joints, valid: self.valid.unwrap_or(ALL_JOINTS) });
+            let end_effector = self.ee.map(Numbers::point).transpose()?;
+            return Ok(Request::Frame { timestamp, joints, valid: self.valid.unwrap_or(ALL_JOINTS), end_effector });
         };
         reject_present(&frame_fields)?;
         match cmd {
@@ -176,13 +184,15 @@ fn reject_present(fields: &[(&'static str, bool)]) -> Result<(), ProtocolError> 
     }
 }
 
-/// The `joints` array: the first 27 values, and how many there were.
-struct Joints {
-    values: Frame,
+/// A numeric array (`joints`, and `ee` too: one reader for both keeps the firmware's flash
+/// smaller than two would): its first `N` values, and how many there were.
+struct Numbers<const N: usize> {
+    values: [f32; N],
     count: usize,
 }
 
-impl Joints {
+impl Numbers<FEATURES> {
+    /// The 27 joint values, all finite.
     fn checked(self) -> Result<Frame, ProtocolError> {
         if self.count != FEATURES {
             return Err(ProtocolError::WrongLength { found: self.count });
@@ -192,28 +202,37 @@ impl Joints {
             None => Ok(self.values),
         }
     }
+
+    /// The end effector: 3 numbers within ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M) (a robot always knows where
+    /// its hand is, so an implausible value is an error, not a dropped measurement).
+    fn point(self) -> Result<[f32; 3], ProtocolError> {
+        match self.values.first_chunk::<3>() {
+            Some(&point) if self.count == 3 && check_values(&point).is_ok() => Ok(point),
+            _ => Err(ProtocolError::BadValue { field: "ee", expected: "3 numbers within ±20 m" }),
+        }
+    }
 }
 
-impl<'de> Deserialize<'de> for Joints {
+impl<'de, const N: usize> Deserialize<'de> for Numbers<N> {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        struct JointsVisitor;
-        impl<'de> Visitor<'de> for JointsVisitor {
-            type Value = Joints;
+        struct NumbersVisitor<const N: usize>;
+        impl<'de, const N: usize> Visitor<'de> for NumbersVisitor<N> {
+            type Value = Numbers<N>;
             fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
                 f.write_str("an array of numbers")
             }
-            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Joints, A::Error> {
-                let mut joints = Joints { values: [0.0; FEATURES], count: 0 };
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Numbers<N>, A::Error> {
+                let mut numbers = Numbers { values: [0.0; N], count: 0 };
                 while let Some(value) = seq.next_element::<f32>()? {
-                    if let Some(slot) = joints.values.get_mut(joints.count) {
+                    if let Some(slot) = numbers.values.get_mut(numbers.count) {
                         *slot = value;
                     }
-                    joints.count = joints.count.saturating_add(1);
+                    numbers.count = numbers.count.saturating_add(1);
                 }
-                Ok(joints)
+                Ok(numbers)
             }
         }
-        deserializer.deserialize_seq(JointsVisitor)
+        deserializer.deserialize_seq(NumbersVisitor::<N>)
     }
 }
 
@@ -269,6 +288,7 @@ impl<'de> Deserialize<'de> for Message<'de> {
                         "t" => put(&mut m.t, map.next_value()?, "t", &mut m.duplicate),
                         "joints" => put(&mut m.joints, map.next_value()?, "joints", &mut m.duplicate),
                         "valid" => put(&mut m.valid, map.next_value()?, "valid", &mut m.duplicate),
+                        "ee" => put(&mut m.ee, map.next_value()?, "ee", &mut m.duplicate),
                         "cmd" => put(&mut m.cmd, map.next_value()?, "cmd", &mut m.duplicate),
                         "intention" => put(&mut m.intention, map.next_value()?, "intention", &mut m.duplicate),
                         "frames" => put(&mut m.frames, map.next_value()?, "frames", &mut m.duplicate),
@@ -379,10 +399,18 @@ mod tests {
         let f = frame(3);
         assert_eq!(
             Request::parse(frame_line(7, &f).as_bytes()),
-            Ok(Request::Frame { timestamp: 7, joints: f, valid: ALL_JOINTS })
+            Ok(Request::Frame { timestamp: 7, joints: f, valid: ALL_JOINTS, end_effector: None })
+        );
+        let with_ee = frame_line(7, &f).replace('}', r#","ee":[0.5,-1,1.25]}"#);
+        assert_eq!(
+            Request::parse(with_ee.as_bytes()),
+            Ok(Request::Frame { timestamp: 7, joints: f, valid: ALL_JOINTS, end_effector: Some([0.5, -1.0, 1.25]) })
         );
         let spaced = format!(" {{ \"valid\" : 3 ,\"joints\":[{}], \"t\":1 }}\r\n", ["0"; 27].join(" , "));
-        assert_eq!(Request::parse(spaced.as_bytes()), Ok(Request::Frame { timestamp: 1, joints: [0.0; 27], valid: 3 }));
+        assert_eq!(
+            Request::parse(spaced.as_bytes()),
+            Ok(Request::Frame { timestamp: 1, joints: [0.0; 27], valid: 3, end_effector: None })
+        );
         let cases: [(&str, Request); 6] = [
             (r#"{"cmd":"predict","intention":1}"#, predict(Some(Intention::NonCollaborative), false)),
             (r#"{"intention":0,"cmd":"predict","frames":25}"#, predict(Some(Intention::Collaborative), true)),

@@ -28,6 +28,9 @@ pub struct Session<'w, P: Element, C: Element> {
     /// The hysteresis between the classifier's verdicts and that intention (`StreamConfig`'s
     /// intention hold).
     filter: VerdictFilter,
+    /// The robot's end effector sent with the last accepted frame (`"ee"`), the point a
+    /// classifier of [`ClassifierInput::EndEffector`](crate::ClassifierInput) sees the window from.
+    end_effector: Option<[f32; 3]>,
 }
 
 impl<'w, P: Element, C: Element> Session<'w, P, C> {
@@ -46,6 +49,7 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             classifier_every: 1,
             verdict: None,
             filter: VerdictFilter::new(config.intention_hold()),
+            end_effector: None,
         }
     }
 
@@ -88,11 +92,15 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     /// Executes a parsed request.
     ///
     /// # Errors
-    /// [`ProtocolError::Stream`]: the frame was rejected, or no window is ready for a command.
+    /// [`ProtocolError::Stream`]: the frame was rejected, or no window is ready for a command;
+    /// [`ProtocolError::Classify`]: a command needs a classifier of the end effector's frame and
+    /// the last frame carried no end effector.
     pub fn execute(&mut self, request: Request) -> Result<Response<'_>, ProtocolError> {
         match request {
-            Request::Frame { timestamp, joints, valid } => {
+            Request::Frame { timestamp, joints, valid, end_effector } => {
                 let pushed = self.stream.push(timestamp, &joints, valid)?;
+                // Only the last frame's end effector counts: a frame without one forgets it.
+                self.end_effector = end_effector;
                 // A verdict ages with every accepted frame and is forgotten when the window empties.
                 self.verdict = self
                     .verdict
@@ -105,14 +113,24 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
             Request::Query(query) => {
                 // The stream's own window, borrowed: a copy would put 5.4 KB more on the stack.
-                let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict, filter } =
-                    self;
+                let Self {
+                    predictor,
+                    classifier,
+                    stream,
+                    scratch,
+                    prediction,
+                    classifier_every,
+                    verdict,
+                    filter,
+                    end_effector,
+                } = self;
                 let window = stream.ready_window()?;
                 let work = Work { scratch, prediction, verdict, filter };
-                Ok(work.answer((*predictor, *classifier, *classifier_every), query, window))
+                work.answer((*predictor, *classifier, *classifier_every), query, window, *end_effector)
             }
             Request::Reset => {
                 self.stream.reset();
+                self.end_effector = None;
                 self.verdict = None;
                 self.filter.reset();
                 Ok(Response::Reset)
@@ -131,32 +149,44 @@ struct Work<'s> {
 }
 
 impl<'s> Work<'s> {
-    /// Answers `query` on `window` with `models`: the predictor, the classifier and the
-    /// session's `classifier_every`.
+    /// Answers `query` on `window` (and the last frame's `end_effector`) with `models`: the
+    /// predictor, the classifier and the session's `classifier_every`.
+    ///
+    /// # Errors
+    /// [`ProtocolError::Classify`] when the classifier runs and cannot classify.
     fn answer<P: Element, C: Element>(
         self,
         models: (&PredictorWeights<P>, &ClassifierWeights<C>, u8),
         query: Query,
         window: &Window,
-    ) -> Response<'s> {
+        end_effector: Option<[f32; 3]>,
+    ) -> Result<Response<'s>, ProtocolError> {
         let (predictor, classifier, every) = models;
         let Self { scratch, prediction, verdict, filter } = self;
         let (intention, rollout, format) = match query {
-            Query::Classify => return Response::Classification(classifier.classify(window, &mut scratch.forward)),
+            Query::Classify => {
+                return Ok(Response::Classification(classifier.classify(
+                    window,
+                    end_effector,
+                    &mut scratch.forward,
+                )?));
+            }
             Query::Predict { intention, rollout, format } => (intention, rollout, format),
         };
         // The pipeline: the classifier labels the observed window (or, with `classifier_every`
         // above 1, its verdict of fewer frames ago is reused), then one prediction with that label. The
         // paper's mode of 3 over the rollout steps (`ClassifierWeights::rollout_with`) scores
         // lower on dhd-handover. The verdict passes the session's hysteresis (`filter`).
-        let intention = intention.unwrap_or_else(|| match *verdict {
-            Some((intention, age)) if every > 1 && age < every => intention,
-            _ => {
-                let intention = filter.update(classifier.classify(window, &mut scratch.forward).intention);
+        let intention = match (intention, *verdict) {
+            (Some(given), _) => given,
+            (None, Some((intention, age))) if every > 1 && age < every => intention,
+            (None, _) => {
+                let class = classifier.classify(window, end_effector, &mut scratch.forward)?;
+                let intention = filter.update(class.intention);
                 *verdict = Some((intention, 0));
                 intention
             }
-        });
+        };
         if rollout {
             *prediction = predictor.rollout(window, intention, scratch);
         } else {
@@ -166,7 +196,7 @@ impl<'s> Work<'s> {
             }
         }
         let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
-        Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention, format }
+        Ok(Response::Prediction { frames: prediction.get(..len).unwrap_or_default(), intention, format })
     }
 }
 
@@ -273,6 +303,10 @@ mod tests {
             (r#"{"cmd":"predict","select":0}"#.into(), "bad_value"),
             (r#"{"cmd":"predict","horizons":[12]}"#.into(), "bad_value"),
             (r#"{"cmd":"classify","horizons":[1]}"#.into(), "unexpected_field"),
+            (r#"{"cmd":"classify","ee":[0,0,1]}"#.into(), "unexpected_field"),
+            (format!(r#"{{"t":1700,"joints":[{}],"ee":[0,1]}}"#, numbers(27)), "bad_value"),
+            (format!(r#"{{"t":1700,"joints":[{}],"ee":[0,1,21]}}"#, numbers(27)), "bad_value"),
+            (format!(r#"{{"t":1700,"joints":[{}],"ee":[0,1,"z"]}}"#, numbers(27)), "malformed"),
         ];
         let before = session.stream().clone();
         for (line, code) in &cases {
@@ -311,7 +345,7 @@ mod tests {
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":0,"frames":25}"#));
         assert_eq!((bits(&got), label), (bits(&rollout), 0));
 
-        let class = c.classify(&window, &mut scratch.forward);
+        let class = c.classify(&window, None, &mut scratch.forward).unwrap();
         assert_eq!(class.intention, Intention::NonCollaborative);
         let next = p.forward(&window, class.intention, &mut scratch.forward);
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#));
@@ -450,6 +484,41 @@ mod tests {
         // a reset forgets the filter's intention
         reply(&mut session, r#"{"cmd":"reset"}"#);
         assert_eq!(session.filter.current(), None);
+    }
+
+    /// A classifier of the end effector's frame classifies from the point the last frame sent;
+    /// without one, every command that needs the classifier is refused, the others are answered.
+    #[test]
+    fn the_end_effector_of_the_last_frame_is_the_classifiers_origin() {
+        let mut models = models();
+        let c = &mut models.classifier;
+        c.input = crate::ClassifierInput::EndEffector;
+        c.head.hidden1.matrix.weight =
+            core::array::from_fn(|i| core::array::from_fn(|o| ((i + o) % 5) as f32 * 0.1 - 0.2));
+        c.head.hidden2.matrix.weight =
+            core::array::from_fn(|i| core::array::from_fn(|o| ((i * o) % 7) as f32 * 0.1 - 0.3));
+        c.head.logits.matrix.weight = core::array::from_fn(|i| [(i % 3) as f32 * 0.1, (i % 2) as f32 * -0.1]);
+        let mut session = ready(&models);
+        let window = session.stream().window().unwrap();
+        let mut scratch = Box::new(crate::Scratch::new());
+        for line in [r#"{"cmd":"classify"}"#, r#"{"cmd":"predict"}"#] {
+            assert!(reply(&mut session, line).starts_with(r#"{"error":"no_end_effector","#), "{line}");
+        }
+        assert!(reply(&mut session, r#"{"cmd":"predict","intention":0}"#).starts_with(r#"{"prediction":"#));
+
+        let ee = [0.5f32, -1.25, 1.0];
+        let with_ee = frame_line(33 * 50, &frame(50)).replace('}', r#","ee":[0.5,-1.25,1]}"#);
+        reply(&mut session, &with_ee);
+        let window = session.stream().window().unwrap_or(window);
+        let class = models.classifier.classify(&window, Some(ee), &mut scratch).unwrap();
+        let world = ClassifierWeights { input: crate::ClassifierInput::World, ..(*models.classifier).clone() };
+        assert_ne!(class.logits, world.classify(&window, None, &mut scratch).unwrap().logits, "the origin counts");
+        let (label, [l0, l1]) = (class.intention.label(), class.logits);
+        let expected = format!("{{\"intention\":{label},\"logits\":[{l0:?},{l1:?}]}}\n");
+        assert_eq!(reply(&mut session, r#"{"cmd":"classify"}"#), expected);
+
+        reply(&mut session, &frame_line(33 * 51, &frame(51)));
+        assert!(reply(&mut session, r#"{"cmd":"classify"}"#).starts_with(r#"{"error":"no_end_effector","#));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
-use intentmotion_core::{Horizon, PredictorWeights};
+use intentmotion_core::{ClassifierInput, Horizon, PredictorWeights};
 use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
@@ -113,10 +113,12 @@ pub struct RecipeArgs {
     /// depth of the --init file.
     #[arg(long, default_value_t = intentmotion_core::BLOCKS, value_parser = parse_blocks, conflicts_with = "init")]
     pub blocks: usize,
-    /// Predictor recipe: `intentmotion` (embedding + all losses + a warm-up over 5 % of the
-    /// iterations, the best measured by cross-validation), `paper` (the same exactly as the paper
-    /// trains it: no warm-up; `full` is its former name) or `simlpe` (the paper's siMLPe: no
-    /// embedding, L_re + L_v, no warm-up).
+    /// Recipe: `intentmotion` (the best measured by cross-validation: embedding, L_re + L_v + L_rer +
+    /// L_vr, a warm-up over 5 % of the iterations; its classifier without reversed windows, with a
+    /// decision offset of 0.5, seeing each window from the end effector), `paper` (as the paper
+    /// trains it: all five losses, no warm-up; its classifier on reversed windows, no offset, in the
+    /// world frame; `full` is its former name) or `simlpe` (the paper's siMLPe: no embedding,
+    /// L_re + L_v, no warm-up).
     #[arg(long, value_enum, default_value_t = Recipe::IntentMotion)]
     pub recipe: Recipe,
     /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c.
@@ -140,6 +142,12 @@ pub struct RecipeArgs {
     /// validated on 8, README; 0, the trained bias, for `paper` and `simlpe`).
     #[arg(long, value_name = "LOGIT")]
     pub intention_offset: Option<f32>,
+    /// Classifier only: the frame it sees each window in: `world` (the tracker's, the paper's) or
+    /// `end-effector` (every joint minus the end effector at the window's last frame; the robot
+    /// then sends its end effector with the frames). Default: the recipe's (`end-effector` for
+    /// `intentmotion`, chosen by cross-validation, README; `world` for `paper` and `simlpe`).
+    #[arg(long, value_enum)]
+    pub classifier_input: Option<InputFrame>,
     /// Iterations.
     #[arg(long, default_value_t = 5000)]
     pub iters: usize,
@@ -241,6 +249,16 @@ impl Recipe {
         }
     }
 
+    /// The frame the recipe's classifier sees its windows in: the end effector's for
+    /// `intentmotion` (cross-validated macro-F1 rose on both tracks, README), the world for the
+    /// paper's recipes.
+    pub const fn classifier_input(self) -> ClassifierInput {
+        match self {
+            Self::IntentMotion => ClassifierInput::EndEffector,
+            Self::Paper | Self::Simlpe => ClassifierInput::World,
+        }
+    }
+
     /// The recipe's predictor loss terms. `intentmotion` leaves out L_c: on cross-validation it
     /// cost accuracy on both tracks (full length, fold 8: receiver −7 % / −12 % body / hand
     /// without it, giver −4 % / −11 %; the giver screening over 3 seeds: +7 % / +18 % with it).
@@ -263,6 +281,13 @@ pub enum LossTerm {
     C,
 }
 
+/// `--classifier-input`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum InputFrame {
+    World,
+    EndEffector,
+}
+
 /// `--end-effector`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum EeFrame {
@@ -277,13 +302,25 @@ pub enum ClassWeights {
     Balanced,
 }
 
-/// A joint index in the 9-joint order.
 /// `--blocks`: 1 to [`intentmotion_core::BLOCKS`].
 pub fn parse_blocks(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if (1..=intentmotion_core::BLOCKS).contains(&n) => Ok(n),
         _ => Err(format!("blocks must be 1..={}, not {s:?}", intentmotion_core::BLOCKS)),
     }
+}
+
+/// `--end-effector`: a point `X,Y,Z` in metres.
+pub fn parse_point(s: &str) -> Result<[f32; 3], String> {
+    let values: Vec<f32> =
+        s.split(',').map(|v| v.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e}"))?;
+    values.try_into().map_err(|_| format!("expected X,Y,Z (3 numbers, metres), not {s:?}"))
+}
+
+/// A classifier's `error` on a window, naming its weight `file` and the flag that gives the end
+/// effector.
+pub fn classify_error(file: &std::path::Path, error: intentmotion_core::ClassifyError) -> String {
+    format!("{}: {error} (--end-effector X,Y,Z)", file.display())
 }
 
 /// `--hand`: a joint index `0..9`.
@@ -337,6 +374,11 @@ impl RecipeArgs {
             class_weighting: match self.class_weights {
                 ClassWeights::None => ClassWeighting::None,
                 ClassWeights::Balanced => ClassWeighting::Balanced,
+            },
+            classifier_input: match self.classifier_input {
+                None => self.recipe.classifier_input(),
+                Some(InputFrame::World) => ClassifierInput::World,
+                Some(InputFrame::EndEffector) => ClassifierInput::EndEffector,
             },
             threads: self.threads,
             horizon: self.horizon.unwrap_or(Horizon::Rollout),
@@ -440,6 +482,11 @@ mod tests {
         assert_eq!(recipe(&["--classifier"]).intention_offset(), 0.5);
         let asked = recipe(&["--classifier", "--reverse", "0.25", "--intention-offset", "1"]);
         assert_eq!((asked.config().reverse_p, asked.intention_offset()), (0.25, 1.0));
+        // the default recipe's classifier sees its windows from the end effector, the paper's in the world frame
+        assert_eq!(recipe(&["--classifier"]).config().classifier_input, ClassifierInput::EndEffector);
+        assert_eq!(recipe(&["--classifier", "--recipe", "paper"]).config().classifier_input, ClassifierInput::World);
+        let world = recipe(&["--classifier", "--classifier-input", "world"]);
+        assert_eq!(world.config().classifier_input, ClassifierInput::World);
     }
 
     #[test]
@@ -461,7 +508,8 @@ mod tests {
         let classifier = recipe(&["--classifier", "--class-weights", "balanced"]);
         let note = classifier.note(&classifier.config(), "d");
         assert!(note.contains(
-            "train --classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced)"
+            "train --classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced); \
+             input end-effector"
         ));
         assert!(note.contains("reverse 0, seed 888"), "{note}");
         assert!(note.contains("; intention offset 0.5; init none"), "{note}");

@@ -7,6 +7,7 @@ use intentmotion_core::{RolloutScratch, Scratch};
 use intentmotion_trainer::model_file::{load_classifier, load_predictor, load_window};
 
 use super::CliResult;
+use super::args::classify_error;
 use super::output::join;
 
 /// The arguments of `classify`.
@@ -18,6 +19,10 @@ pub struct Args {
     /// Window CSV: 50 rows × 27 values, oldest first.
     #[arg(long)]
     window: PathBuf,
+    /// The robot's end effector at the window's last frame, metres: needed by a classifier that sees
+    /// the window from it (its note says "input end-effector").
+    #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point)]
+    end_effector: Option<[f32; 3]>,
     /// Also roll out 3 steps with this predictor, labelling each step; prints the step labels and their mode.
     #[arg(long)]
     rollout: Option<PathBuf>,
@@ -27,13 +32,17 @@ pub struct Args {
 pub fn run(args: &Args) -> CliResult {
     let classifier = load_classifier(&args.weights)?;
     let window = load_window(&args.window)?;
-    let class = classifier.classify(&window, &mut Box::new(Scratch::new()));
+    let class = classifier
+        .classify(&window, args.end_effector, &mut Box::new(Scratch::new()))
+        .map_err(|e| classify_error(&args.weights, e))?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "logits,{}", join(&class.logits))?;
     writeln!(out, "class,{}", class.intention.label())?;
     if let Some(path) = &args.rollout {
         let predictor = load_predictor(path)?;
-        let labelled = classifier.rollout_with(&predictor, &window, &mut Box::new(RolloutScratch::new()));
+        let labelled = classifier
+            .rollout_with(&predictor, &window, args.end_effector, &mut Box::new(RolloutScratch::new()))
+            .map_err(|e| classify_error(&args.weights, e))?;
         let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
         writeln!(out, "step_classes,{}", steps.join(","))?;
         writeln!(out, "mode_of_3,{}", labelled.intention.label())?;

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use intentmotion_core::{ModelKind, format};
+use intentmotion_core::format;
 use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 
 use super::CliResult;
@@ -36,15 +36,11 @@ pub fn run(args: &Args) -> CliResult {
         Some(note) => note.clone(),
         None => format::read_note(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?.to_string(),
     };
-    let out = match (header.kind, int8) {
-        (ModelKind::Classifier, false) => load_classifier(weights)?.to_weight_file_with_note(&note),
-        (ModelKind::Classifier, true) => load_classifier(weights)?.quantize().to_weight_file_with_note(&note),
-        (ModelKind::Predictor | ModelKind::PredictorNoIntention, false) => {
-            load_predictor(weights)?.to_weight_file_with_note(&note)
-        }
-        (ModelKind::Predictor | ModelKind::PredictorNoIntention, true) => {
-            load_predictor(weights)?.quantize().to_weight_file_with_note(&note)
-        }
+    let out = match (header.kind.is_classifier(), int8) {
+        (true, false) => load_classifier(weights)?.to_weight_file_with_note(&note),
+        (true, true) => load_classifier(weights)?.quantize().to_weight_file_with_note(&note),
+        (false, false) => load_predictor(weights)?.to_weight_file_with_note(&note),
+        (false, true) => load_predictor(weights)?.quantize().to_weight_file_with_note(&note),
     };
     write_file(output, &out)?;
     let storage = if int8 { "int8" } else { "f32" };

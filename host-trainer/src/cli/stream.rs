@@ -2,8 +2,9 @@
 //! (`intentmotion_core::protocol`) over a UART link, as a robot computer would, and measures
 //! what comes back.
 //!
-//! Each frame goes out as a frame line (`{"t":ms,"joints":[…]}`, `t` = 33/34 ms steps from 0;
-//! values shortest, or with `--decimals`) at `--rate` frames per second; after every
+//! Each frame goes out as a frame line (`{"t":ms,"joints":[…],"ee":[x,y,z]}`, `t` = 33/34 ms
+//! steps from 0, `ee` the trial's end effector in that frame, as the robot knows its own; values
+//! shortest, or with `--decimals`) at `--rate` frames per second; after every
 //! `--every`-th frame, once 50 frames are in, a pipeline command (`{"cmd":"predict","frames":F}`:
 //! the device's classifier picks the intention; with `--decimals`, `--unit`, `--joints` and
 //! `--horizons` its compact reply options `decimals`, `unit`, `select` and `horizons`). The
@@ -33,7 +34,7 @@ use std::time::{Duration, Instant};
 use intentmotion_core::protocol::checksum;
 use intentmotion_core::stream::ALL_JOINTS;
 use intentmotion_core::{FRAMES_IN, Frame, RIGHT_WRIST};
-use intentmotion_trainer::data::{SyntheticConfig, csv::read_trial_csv, generate};
+use intentmotion_trainer::data::{SyntheticConfig, Trial, csv::read_trial_csv, generate};
 
 use super::CliResult;
 use super::output::join;
@@ -282,27 +283,27 @@ impl Streamer<'_> {
     }
 }
 
-/// The trial's frames: `--csv`, or synthetic trial `--synthetic`.
-fn trial_frames(args: &Args) -> Result<Vec<Frame>, Box<dyn std::error::Error>> {
+/// The trial: `--csv`, or synthetic trial `--synthetic`.
+fn trial(args: &Args) -> Result<Trial, Box<dyn std::error::Error>> {
     match (&args.csv, args.synthetic) {
-        (Some(path), _) => Ok(read_trial_csv(path, 0)?.frames),
+        (Some(path), _) => Ok(read_trial_csv(path, 0)?),
         (None, Some(k)) => {
             let cfg = SyntheticConfig { trials: k + 1, ..SyntheticConfig::default() };
-            Ok(generate(cfg).trials.pop().ok_or("no synthetic trial")?.frames)
+            Ok(generate(cfg).trials.pop().ok_or("no synthetic trial")?)
         }
         (None, None) => Err("give --csv or --synthetic".into()),
     }
 }
 
-/// The frame line of frame `k`: timestamp 33/34 ms steps (30 Hz), values in shortest form or
-/// with `decimals` fixed decimals.
-fn frame_line(k: usize, frame: &Frame, decimals: Option<u8>) -> String {
+/// The frame line of frame `k` with the end effector `ee`: timestamp 33/34 ms steps (30 Hz),
+/// values in shortest form or with `decimals` fixed decimals.
+fn frame_line(k: usize, frame: &Frame, ee: &[f32; 3], decimals: Option<u8>) -> String {
     let t = (k as u64 * 100).div_ceil(3);
-    let values = match decimals {
-        None => join(frame),
-        Some(d) => frame.iter().map(|v| format!("{v:.0$}", usize::from(d))).collect::<Vec<_>>().join(","),
+    let numbers = |values: &[f32]| match decimals {
+        None => join(values),
+        Some(d) => values.iter().map(|v| format!("{v:.0$}", usize::from(d))).collect::<Vec<_>>().join(","),
     };
-    format!("{{\"t\":{t},\"joints\":[{values}]}}")
+    format!("{{\"t\":{t},\"joints\":[{}],\"ee\":[{}]}}", numbers(frame), numbers(ee))
 }
 
 /// `line`, with its checksum if `--checksum`.
@@ -350,7 +351,7 @@ fn budget(args: &Args, t: &Tally) -> String {
 
 /// Streams the trial; prints the prediction replies and the summary.
 pub fn run(args: &Args) -> CliResult {
-    let frames = trial_frames(args)?;
+    let trial = trial(args)?;
     let reference = match (&args.reference_predictor, &args.reference_classifier) {
         (Some(p), Some(c)) => Some(Reference::load(p, c, args.int8)?),
         _ => None,
@@ -363,11 +364,11 @@ pub fn run(args: &Args) -> CliResult {
     let mut out = io::stdout().lock();
     let start = Instant::now();
     let mut since_reset = 0usize;
-    for (k, frame) in frames.iter().enumerate() {
+    for (k, (frame, ee)) in trial.frames.iter().zip(&trial.end_effector).enumerate() {
         if let Some(period) = period {
             std::thread::sleep((start + period * k as u32).saturating_duration_since(Instant::now()));
         }
-        let line = sealed(args, frame_line(k, frame, args.decimals));
+        let line = sealed(args, frame_line(k, frame, ee, args.decimals));
         match s.exchange(line.as_bytes())? {
             Exchange::Lost => {
                 since_reset = 0;

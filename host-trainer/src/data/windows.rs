@@ -79,6 +79,7 @@ pub struct Windows {
     offset: Vec<usize>,
     end_effector: Vec<[f32; 3]>,
     input_end_effector: Vec<[f32; 3]>,
+    reversed_input_end_effector: Vec<[f32; 3]>,
     intention: Vec<u8>,
     trial: Vec<usize>,
     start: Vec<usize>,
@@ -112,6 +113,7 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
         offset: Vec::with_capacity(n),
         end_effector: Vec::with_capacity(n),
         input_end_effector: Vec::with_capacity(n),
+        reversed_input_end_effector: Vec::with_capacity(n),
         intention: Vec::with_capacity(n),
         trial: Vec::with_capacity(n),
         start: Vec::with_capacity(n),
@@ -128,6 +130,7 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
             w.offset.push(base + start);
             w.end_effector.push(trial.end_effector[end - 1]);
             w.input_end_effector.push(trial.end_effector[split.max(1) - 1]);
+            w.reversed_input_end_effector.push(trial.end_effector[end - spec.input.max(1)]);
             w.intention.push(window_label(&trial.intention[split..end]));
             w.trial.push(index);
             w.start.push(start);
@@ -213,6 +216,12 @@ impl Windows {
     /// End effector at each window's last input frame (the last observed one).
     pub fn input_end_effectors(&self) -> &[[f32; 3]] {
         &self.input_end_effector
+    }
+
+    /// End effector at the last input frame of each window reversed in time: its frame
+    /// `span − input` (the reversed window's frame `input − 1`).
+    pub fn reversed_input_end_effectors(&self) -> &[[f32; 3]] {
+        &self.reversed_input_end_effector
     }
 
     /// Each window's intention label.
