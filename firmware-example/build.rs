@@ -173,13 +173,13 @@ fn write_cases(src: &mut String) -> BuildResult {
         for intention in Intention::ALL {
             src.push('&');
             let mut forward = Box::new(intentmotion::Scratch::new());
-            frames(src, &PREDICTOR.forward(&window, intention, &mut forward))?;
+            frames(src, &PREDICTOR.forward(&window, intention, Some(ee), &mut forward)?)?;
             src.push(',');
         }
         src.push_str("], rollout: [");
         for intention in Intention::ALL {
             src.push('&');
-            frames(src, &PREDICTOR.rollout(&window, intention, &mut scratch))?;
+            frames(src, &PREDICTOR.rollout(&window, intention, Some(ee), &mut scratch)?)?;
             src.push(',');
         }
         let class = CLASSIFIER.classify(&window, Some(ee), &mut intentmotion::Scratch::new())?;
@@ -399,14 +399,15 @@ fn write_stream(src: &mut String) -> BuildResult {
         write!(want, ", intention: {} }}", intention.label())?;
         s.line(line, label, &want)
     };
-    let next = PREDICTOR.forward(&window, Intention::Collaborative, &mut intentmotion::Scratch::new());
+    // The robot's end effector, sent with the last frame.
+    let ee = Some(stream_end_effector(69));
+    let next = PREDICTOR.forward(&window, Intention::Collaborative, ee, &mut intentmotion::Scratch::new())?;
     expect(&mut s, "{\"cmd\":\"predict\",\"intention\":0}", "predict, intention 0", &next, Intention::Collaborative)?;
-    let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, &mut scratch);
+    let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, ee, &mut scratch)?;
     let line = "{\"frames\":25,\"cmd\":\"predict\",\"intention\":1}";
     expect(&mut s, line, "predict 25 frames, intention 1", &rollout, Intention::NonCollaborative)?;
-    let ee = Some(stream_end_effector(69));
     let class = CLASSIFIER.classify(&window, ee, &mut intentmotion::Scratch::new())?;
-    let pipeline = PREDICTOR.rollout(&window, class.intention, &mut scratch);
+    let pipeline = PREDICTOR.rollout(&window, class.intention, ee, &mut scratch)?;
     let line = "{\"cmd\":\"predict\",\"frames\":25}";
     expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
     s.line("{\"cmd\":\"classify\"}", "classify", &expect_classification(&class)?)?;

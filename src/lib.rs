@@ -10,9 +10,11 @@
 //!
 //! let window = Window::new([[0.5; FEATURES]; FRAMES_IN])?;
 //! let mut scratch = Scratch::new();
-//! let next = PREDICTOR.forward(&window, Intention::Collaborative, &mut scratch);
+//! // The robot's end effector at the window's last frame (a model of the world frame ignores it).
+//! let end_effector = Some([0.4, -0.2, 1.0]);
+//! let next = PREDICTOR.forward(&window, Intention::Collaborative, end_effector, &mut scratch)?;
 //! assert!(next.iter().flatten().all(|x| x.is_finite()));
-//! # Ok::<(), intentmotion::WindowError>(())
+//! # Ok::<(), Box<dyn core::error::Error>>(())
 //! ```
 #![no_std]
 #![forbid(unsafe_code)]

@@ -5,7 +5,8 @@
 //! window      [50 frames][27]        oldest first
 //! DCT · window            [50 coeffs][27]      frame_major     (folded DCT: spare holds the folded window;
 //!                                                               rows in the order of dct::coefficient_of_row)
-//! − origin · DC_ROW_SUM   row 0 only           frame_major     (the classifier's end-effector frame; else 0)
+//! − origin · DC_ROW_SUM   row 0 only           frame_major     (origin: the end effector, InputFrame::EndEffector;
+//!                                                               else 0)
 //! fc_in (each row)        [50][27]             spare
 //! transpose + offset      [27][50]             feature_major   (columns back in the natural order 0..50;
 //!                                                               offset: intention embedding or 0)
@@ -30,9 +31,11 @@
 use crate::dct::{DC_ROW_SUM, coefficient_of_row, folded_dct};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
+use crate::error::EndEffectorError;
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
-use crate::weights::Backbone;
+use crate::weights::{Backbone, InputFrame};
+use crate::window::check_values;
 
 /// Caller-owned working memory of one forward pass (21.6 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
@@ -66,10 +69,27 @@ impl Default for Scratch {
 }
 
 impl<E: Element> Backbone<E> {
+    /// The point this backbone sees its windows from: `[0; 3]` in the world frame, the robot's
+    /// end effector at the window's last frame in [`InputFrame::EndEffector`].
+    ///
+    /// # Errors
+    /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and `end_effector`
+    /// is `None`; [`EndEffectorError::BadEndEffector`] if a needed one is not finite or beyond
+    /// ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M).
+    pub fn origin(&self, end_effector: Option<[f32; 3]>) -> Result<[f32; 3], EndEffectorError> {
+        match (self.input, end_effector) {
+            (InputFrame::World, _) => Ok([0.0; 3]),
+            (InputFrame::EndEffector, None) => Err(EndEffectorError::NoEndEffector),
+            (InputFrame::EndEffector, Some(point)) => check_values(&point)
+                .map(|()| point)
+                .map_err(|(axis, value)| EndEffectorError::BadEndEffector { axis, value }),
+        }
+    }
+
     /// Runs the backbone up to the blocks' output on `window` seen from `origin` (every joint of
     /// every frame minus `origin`, a point in metres; `[0; 3]`: the window as it is), adding
     /// `offset` to every DCT row after fc_in; leaves `z` (`[27][50]`) in `scratch` for
-    /// [`Backbone::motion`] and [`Backbone::pooled`].
+    /// [`Backbone::motion`] and [`Backbone::pooled`]. `origin` comes from [`Backbone::origin`].
     ///
     /// A constant shift of the frames moves only the DC coefficient: `DCT · (window − origin)` is
     /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0).

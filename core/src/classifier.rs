@@ -8,18 +8,18 @@
 //! ```
 //! Over a rollout (3 steps of 10 frames) the reported intention is the mode of the 3 step labels.
 //!
-//! A classifier of [`ClassifierInput::EndEffector`] sees the window from the robot's end effector
-//! at its last frame: the backbone subtracts that point from every joint (on the DCT's DC row,
+//! A classifier of [`InputFrame::EndEffector`](crate::InputFrame) sees the window from the
+//! robot's end effector at its last frame: the backbone subtracts that point from every joint (on the DCT's DC row,
 //! see [`crate::backbone`]); the steps of a rollout are seen from the same point.
 
 use crate::backbone::Scratch;
 use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
-use crate::error::ClassifyError;
+use crate::error::EndEffectorError;
 use crate::predictor::{RolloutScratch, rollout};
-use crate::weights::{ClassifierInput, ClassifierWeights, Head, Horizon, PredictorWeights};
-use crate::window::{Intention, Window, check_values};
+use crate::weights::{ClassifierWeights, Head, Horizon, PredictorWeights};
+use crate::window::{Intention, Window};
 
 /// One classification.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,76 +44,61 @@ pub struct LabelledRollout {
 impl<E: Element> ClassifierWeights<E> {
     /// Classifies the intention of the person in `window`. `end_effector` is the robot's end
     /// effector at the window's last frame (metres, the window's frame): a classifier of the
-    /// world frame ignores it, one of [`ClassifierInput::EndEffector`] needs it.
+    /// world frame ignores it, one of [`InputFrame::EndEffector`](crate::InputFrame) needs it.
     ///
     /// # Errors
-    /// See [`ClassifierWeights::origin`].
+    /// See [`Backbone::origin`](crate::Backbone::origin).
     pub fn classify(
         &self,
         window: &Window,
         end_effector: Option<[f32; 3]>,
         scratch: &mut Scratch,
-    ) -> Result<Classification, ClassifyError> {
-        Ok(self.classify_frames(window.frames(), self.origin(end_effector)?, scratch))
+    ) -> Result<Classification, EndEffectorError> {
+        Ok(self.classify_frames(window.frames(), self.backbone.origin(end_effector)?, scratch))
     }
 
     /// Classifies `window` and returns the classifier network's own 10-frame motion output too
     /// (in the window's frame).
     ///
     /// # Errors
-    /// See [`ClassifierWeights::origin`].
+    /// See [`Backbone::origin`](crate::Backbone::origin).
     pub fn classify_with_motion(
         &self,
         window: &Window,
         end_effector: Option<[f32; 3]>,
         scratch: &mut Scratch,
-    ) -> Result<(Classification, [Frame; FRAMES_OUT]), ClassifyError> {
-        let class = self.classify_frames(window.frames(), self.origin(end_effector)?, scratch);
+    ) -> Result<(Classification, [Frame; FRAMES_OUT]), EndEffectorError> {
+        let class = self.classify_frames(window.frames(), self.backbone.origin(end_effector)?, scratch);
         Ok((class, self.backbone.motion(window.frames(), scratch, &IDCT_COLS, &IDCT_ROW_SUMS)))
-    }
-
-    /// The point this classifier sees its windows from: `[0; 3]` in the world frame, the end
-    /// effector in [`ClassifierInput::EndEffector`].
-    ///
-    /// # Errors
-    /// [`ClassifyError::NoEndEffector`] if the classifier needs the end effector and `end_effector`
-    /// is `None`; [`ClassifyError::BadEndEffector`] if a needed one is not finite or beyond
-    /// ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M).
-    pub fn origin(&self, end_effector: Option<[f32; 3]>) -> Result<[f32; 3], ClassifyError> {
-        match (self.input, end_effector) {
-            (ClassifierInput::World, _) => Ok([0.0; 3]),
-            (ClassifierInput::EndEffector, None) => Err(ClassifyError::NoEndEffector),
-            (ClassifierInput::EndEffector, Some(point)) => check_values(&point)
-                .map(|()| point)
-                .map_err(|(axis, value)| ClassifyError::BadEndEffector { axis, value }),
-        }
     }
 
     /// The paper's pipeline: at each of the 3 steps the classifier labels the current window and
     /// `predictor` predicts the next 10 frames with that label. A one-shot predictor predicts all
     /// 25 frames at the first step, with the observed window's label; steps 2 and 3 label the
     /// windows that end 10 and 20 frames into that prediction. Every step is seen from
-    /// `end_effector` (the robot's end effector at the observed window's last frame).
+    /// `end_effector` (the robot's end effector at the observed window's last frame), by the
+    /// classifier and by the predictor, each as its own [`InputFrame`](crate::InputFrame) says.
     ///
     /// # Errors
-    /// See [`ClassifierWeights::origin`].
+    /// See [`Backbone::origin`](crate::Backbone::origin).
     pub fn rollout_with<P: Element>(
         &self,
         predictor: &PredictorWeights<P>,
         window: &Window,
         end_effector: Option<[f32; 3]>,
         scratch: &mut RolloutScratch,
-    ) -> Result<LabelledRollout, ClassifyError> {
+    ) -> Result<LabelledRollout, EndEffectorError> {
         let mut one_shot: Option<[Frame; ONE_SHOT_FRAMES]> = None;
         let mut step = 0usize;
-        let origin = self.origin(end_effector)?;
+        let origin = self.backbone.origin(end_effector)?;
+        let predictor_origin = predictor.backbone.origin(end_effector)?;
         Ok(self.labelled_rollout(window, origin, scratch, |frames, intention, forward| {
             let first = step.saturating_mul(FRAMES_OUT);
             step = step.saturating_add(1);
             if predictor.horizon != Horizon::OneShot {
-                return predictor.forward_frames(frames, intention, forward);
+                return predictor.forward_frames(frames, predictor_origin, intention, forward);
             }
-            let all = one_shot.get_or_insert_with(|| predictor.one_shot(frames, intention, forward));
+            let all = one_shot.get_or_insert_with(|| predictor.one_shot(frames, predictor_origin, intention, forward));
             core::array::from_fn(|t| all.get(first.saturating_add(t)).copied().unwrap_or([0.0; FEATURES]))
         }))
     }
@@ -121,14 +106,14 @@ impl<E: Element> ClassifierWeights<E> {
     /// The classifier network rolled out on its own motion output, labelling each step.
     ///
     /// # Errors
-    /// See [`ClassifierWeights::origin`].
+    /// See [`Backbone::origin`](crate::Backbone::origin).
     pub fn self_rollout(
         &self,
         window: &Window,
         end_effector: Option<[f32; 3]>,
         scratch: &mut RolloutScratch,
-    ) -> Result<LabelledRollout, ClassifyError> {
-        let origin = self.origin(end_effector)?;
+    ) -> Result<LabelledRollout, EndEffectorError> {
+        let origin = self.backbone.origin(end_effector)?;
         Ok(self.labelled_rollout(window, origin, scratch, |frames, _, forward| {
             self.backbone.motion(frames, forward, &IDCT_COLS, &IDCT_ROW_SUMS)
         }))
@@ -188,10 +173,10 @@ fn relu<const N: usize>(x: &mut [[f32; N]; 1]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ClassifyError;
+    use crate::{EndEffectorError, InputFrame};
 
     /// A classifier whose logits depend on where the window is (every weight non-zero).
-    fn classifier(input: ClassifierInput) -> Box<ClassifierWeights<f32>> {
+    fn classifier(input: InputFrame) -> Box<ClassifierWeights<f32>> {
         let mut c = Box::new(ClassifierWeights::<f32>::zeroed());
         for (i, row) in c.backbone.fc_in.matrix.weight.iter_mut().enumerate() {
             for (o, w) in row.iter_mut().enumerate() {
@@ -208,7 +193,7 @@ mod tests {
             core::array::from_fn(|i| core::array::from_fn(|o| ((i + o * 7) % 13) as f32 * 0.01 - 0.06));
         c.head.logits.matrix.weight =
             core::array::from_fn(|i| [(i % 3) as f32 * 0.1 - 0.1, (i % 4) as f32 * 0.1 - 0.15]);
-        c.input = input;
+        c.backbone.input = input;
         c
     }
 
@@ -221,7 +206,7 @@ mod tests {
     /// same weights) classifies the window minus `c`, to within the rounding of the DC shift.
     #[test]
     fn the_end_effector_frame_is_the_window_minus_the_end_effector() {
-        let (relative, world) = (classifier(ClassifierInput::EndEffector), classifier(ClassifierInput::World));
+        let (relative, world) = (classifier(InputFrame::EndEffector), classifier(InputFrame::World));
         let mut scratch = Box::new(Scratch::new());
         let c = [1.5, -2.0, 0.75];
         let seen = relative.classify(&window([0.0; 3]), Some(c), &mut scratch).unwrap();
@@ -237,17 +222,17 @@ mod tests {
 
     #[test]
     fn the_end_effector_is_needed_only_by_its_frame() {
-        let (relative, world) = (classifier(ClassifierInput::EndEffector), classifier(ClassifierInput::World));
+        let (relative, world) = (classifier(InputFrame::EndEffector), classifier(InputFrame::World));
         let mut scratch = Box::new(RolloutScratch::new());
         let w = window([0.0; 3]);
-        assert_eq!(relative.classify(&w, None, &mut scratch.forward), Err(ClassifyError::NoEndEffector));
+        assert_eq!(relative.classify(&w, None, &mut scratch.forward), Err(EndEffectorError::NoEndEffector));
         let nan = relative.classify(&w, Some([0.0, f32::NAN, 0.0]), &mut scratch.forward);
-        assert!(matches!(nan, Err(ClassifyError::BadEndEffector { axis: 1, value }) if value.is_nan()), "{nan:?}");
+        assert!(matches!(nan, Err(EndEffectorError::BadEndEffector { axis: 1, value }) if value.is_nan()), "{nan:?}");
         assert_eq!(
             relative.classify(&w, Some([0.0, 0.0, 25.0]), &mut scratch.forward),
-            Err(ClassifyError::BadEndEffector { axis: 2, value: 25.0 })
+            Err(EndEffectorError::BadEndEffector { axis: 2, value: 25.0 })
         );
-        assert_eq!(relative.self_rollout(&w, None, &mut scratch), Err(ClassifyError::NoEndEffector));
+        assert_eq!(relative.self_rollout(&w, None, &mut scratch), Err(EndEffectorError::NoEndEffector));
         let ignored = world.classify(&w, Some([9.0, 9.0, 9.0]), &mut scratch.forward);
         assert_eq!(ignored, world.classify(&w, None, &mut scratch.forward));
     }

@@ -26,7 +26,7 @@ pub fn write_predictor<E: Element>(out: &mut impl Write, krate: &str, weights: &
 /// # Errors
 /// The writer's.
 pub fn write_classifier<E: Element>(out: &mut impl Write, krate: &str, weights: &ClassifierWeights<E>) -> fmt::Result {
-    let ClassifierWeights { backbone, head: Head { hidden1, hidden2, logits }, input } = weights;
+    let ClassifierWeights { backbone, head: Head { hidden1, hidden2, logits } } = weights;
     write!(out, "{krate}::ClassifierWeights {{ backbone: ")?;
     write_backbone(out, krate, backbone)?;
     write!(out, ", head: {krate}::Head {{ hidden1: ")?;
@@ -35,11 +35,11 @@ pub fn write_classifier<E: Element>(out: &mut impl Write, krate: &str, weights: 
     write_linear(out, krate, hidden2)?;
     out.write_str(", logits: ")?;
     write_linear(out, krate, logits)?;
-    write!(out, " }}, input: {krate}::ClassifierInput::{input:?} }}")
+    out.write_str(" } }")
 }
 
 fn write_backbone<E: Element>(out: &mut impl Write, krate: &str, backbone: &Backbone<E>) -> fmt::Result {
-    let Backbone { fc_in, blocks, depth, fc_out } = backbone;
+    let Backbone { fc_in, blocks, depth, fc_out, input } = backbone;
     write!(out, "{krate}::Backbone {{ fc_in: ")?;
     write_linear(out, krate, fc_in)?;
     out.write_str(", blocks: [")?;
@@ -50,7 +50,7 @@ fn write_backbone<E: Element>(out: &mut impl Write, krate: &str, backbone: &Back
     }
     write!(out, "], depth: {depth}, fc_out: ")?;
     write_linear(out, krate, fc_out)?;
-    out.write_str(" }")
+    write!(out, ", input: {krate}::InputFrame::{input:?} }}")
 }
 
 fn write_linear<E: Element, const IN: usize, const OUT: usize>(

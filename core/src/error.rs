@@ -58,11 +58,12 @@ impl fmt::Display for WindowError {
 
 impl core::error::Error for WindowError {}
 
-/// Why a classifier could not classify a window.
+/// Why a model of the end effector's frame ([`crate::InputFrame::EndEffector`]) could not run
+/// on a window: the end effector it sees the window from is missing or not plausible.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum ClassifyError {
-    /// The classifier sees its window from the end effector, and none was given.
+pub enum EndEffectorError {
+    /// The model sees its window from the end effector, and none was given.
     NoEndEffector,
     /// The end effector given is not finite or beyond ±[`crate::PLAUSIBLE_LIMIT_M`].
     BadEndEffector {
@@ -73,11 +74,11 @@ pub enum ClassifyError {
     },
 }
 
-impl fmt::Display for ClassifyError {
+impl fmt::Display for EndEffectorError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::NoEndEffector => {
-                f.write_str("the classifier sees its window from the end effector: give its position with the window")
+                f.write_str("the model sees its window from the end effector: give its position with the window")
             }
             Self::BadEndEffector { axis, value } => write!(
                 f,
@@ -88,4 +89,4 @@ impl fmt::Display for ClassifyError {
     }
 }
 
-impl core::error::Error for ClassifyError {}
+impl core::error::Error for EndEffectorError {}

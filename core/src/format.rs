@@ -9,8 +9,10 @@
 //!  4      2     version (4), u16 LE; files of version 3 (the same layout without the note) are still
 //!               read, f32 files of versions 1 and 2 too, int8 files of those (no DC refinement, no row
 //!               shifts, int8 fc_in/fc_out) are not
-//!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier,
-//!               3 classifier of windows relative to the end effector (2's tensors; see [`ClassifierInput`])
+//!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier;
+//!               6, 7 and 5 are 0, 1 and 2 reading windows relative to the end effector (the same tensors; see
+//!               [`InputFrame`]). Kinds with the same tensors differ in two bits, so no one-bit flip of the
+//!               (unchecksummed) header turns a file into a valid one of another frame
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48
 //!               (the model's depth: 1 to 48),
@@ -41,7 +43,7 @@ use crate::dims::{
 use crate::element::Element;
 pub use crate::element::{MAX_ROW_SHIFT, Storage, TensorVisitor};
 use crate::linear::{Linear, Matrix};
-use crate::weights::{Backbone, Block, ClassifierInput, ClassifierWeights, Head, Horizon, PredictorWeights};
+use crate::weights::{Backbone, Block, ClassifierWeights, Head, Horizon, InputFrame, PredictorWeights};
 
 /// The file's first four bytes.
 pub const MAGIC: [u8; 4] = *b"IMWF";
@@ -79,14 +81,48 @@ pub enum ModelKind {
     PredictorNoIntention = 1,
     /// Intention classifier (138,474 parameters), reading its window in the world frame.
     Classifier = 2,
-    /// Intention classifier reading its window relative to the end effector (the same tensors).
-    ClassifierEndEffector = 3,
+    /// Intention classifier reading its window relative to the end effector (the tensors of 2).
+    ClassifierEndEffector = 5,
+    /// IntentMotion predictor reading its window relative to the end effector (the tensors of 0).
+    PredictorEndEffector = 6,
+    /// siMLPe predictor reading its window relative to the end effector (the tensors of 1).
+    PredictorNoIntentionEndEffector = 7,
 }
 
 impl ModelKind {
+    /// Every kind.
+    pub const ALL: [Self; 6] = [
+        Self::Predictor,
+        Self::PredictorNoIntention,
+        Self::Classifier,
+        Self::ClassifierEndEffector,
+        Self::PredictorEndEffector,
+        Self::PredictorNoIntentionEndEffector,
+    ];
+
+    /// The kind whose header byte is `byte`.
+    pub fn from_byte(byte: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|&kind| kind as u8 == byte)
+    }
+
     /// Whether the file holds a classifier (of either input frame).
     pub const fn is_classifier(self) -> bool {
         matches!(self, Self::Classifier | Self::ClassifierEndEffector)
+    }
+
+    /// The frame the model reads its window in.
+    pub const fn input(self) -> InputFrame {
+        match self {
+            Self::Predictor | Self::PredictorNoIntention | Self::Classifier => InputFrame::World,
+            Self::ClassifierEndEffector | Self::PredictorEndEffector | Self::PredictorNoIntentionEndEffector => {
+                InputFrame::EndEffector
+            }
+        }
+    }
+
+    /// Whether the file holds a predictor with the intention embedding (of either input frame).
+    const fn conditioned(self) -> bool {
+        matches!(self, Self::Predictor | Self::PredictorEndEffector)
     }
 }
 
@@ -266,12 +302,8 @@ pub fn read_header(bytes: &[u8]) -> Result<Header, FormatError> {
         return Err(FormatError::UnsupportedVersion { found: version });
     }
     let kind_byte = head.get(6).copied().unwrap_or(u8::MAX);
-    let kind = match kind_byte {
-        0 => ModelKind::Predictor,
-        1 => ModelKind::PredictorNoIntention,
-        2 => ModelKind::Classifier,
-        3 => ModelKind::ClassifierEndEffector,
-        found => return Err(FormatError::UnknownKind { found }),
+    let Some(kind) = ModelKind::from_byte(kind_byte) else {
+        return Err(FormatError::UnknownKind { found: kind_byte });
     };
     let storage = match storage_byte {
         0 => Storage::F32,
@@ -348,15 +380,13 @@ pub fn read_note(bytes: &[u8]) -> Result<&str, FormatError> {
 /// the file's storage is not `E`'s, payload errors.
 pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E>) -> Result<Header, FormatError> {
     let header = read_header(bytes)?;
-    let conditioned = match header.kind {
-        ModelKind::Predictor => true,
-        ModelKind::PredictorNoIntention => false,
-        found => {
-            return Err(FormatError::WrongKind { wanted: "predictor", found });
-        }
-    };
+    if header.kind.is_classifier() {
+        return Err(FormatError::WrongKind { wanted: "predictor", found: header.kind });
+    }
+    let conditioned = header.kind.conditioned();
     check_storage::<E>(header.storage)?;
     weights.conditioned = conditioned;
+    weights.backbone.input = header.kind.input();
     weights.horizon = header.horizon;
     if !conditioned {
         weights.embedding = [[0.0; FEATURES]; INTENTIONS];
@@ -372,11 +402,10 @@ pub fn read_predictor<E: Element>(bytes: &[u8], weights: &mut PredictorWeights<E
 /// As [`read_predictor`], `WrongKind` for a predictor file.
 pub fn read_classifier<E: Element>(bytes: &[u8], weights: &mut ClassifierWeights<E>) -> Result<Header, FormatError> {
     let header = read_header(bytes)?;
-    weights.input = match header.kind {
-        ModelKind::Classifier => ClassifierInput::World,
-        ModelKind::ClassifierEndEffector => ClassifierInput::EndEffector,
-        found => return Err(FormatError::WrongKind { wanted: "classifier", found }),
-    };
+    if !header.kind.is_classifier() {
+        return Err(FormatError::WrongKind { wanted: "classifier", found: header.kind });
+    }
+    weights.backbone.input = header.kind.input();
     check_storage::<E>(header.storage)?;
     weights.backbone.set_depth(header.depth);
     read_payload(bytes, &header, |reader| weights.visit(reader))?;
@@ -518,7 +547,12 @@ impl<E: Element> PredictorWeights<E> {
 
     /// The model kind this predictor is written as.
     pub fn kind(&self) -> ModelKind {
-        if self.conditioned { ModelKind::Predictor } else { ModelKind::PredictorNoIntention }
+        match (self.conditioned, self.backbone.input) {
+            (true, InputFrame::World) => ModelKind::Predictor,
+            (false, InputFrame::World) => ModelKind::PredictorNoIntention,
+            (true, InputFrame::EndEffector) => ModelKind::PredictorEndEffector,
+            (false, InputFrame::EndEffector) => ModelKind::PredictorNoIntentionEndEffector,
+        }
     }
 }
 
@@ -537,9 +571,9 @@ impl<E: Element> ClassifierWeights<E> {
 
     /// The model kind this classifier is written as.
     pub fn kind(&self) -> ModelKind {
-        match self.input {
-            ClassifierInput::World => ModelKind::Classifier,
-            ClassifierInput::EndEffector => ModelKind::ClassifierEndEffector,
+        match self.backbone.input {
+            InputFrame::World => ModelKind::Classifier,
+            InputFrame::EndEffector => ModelKind::ClassifierEndEffector,
         }
     }
 }
@@ -749,15 +783,43 @@ mod tests {
         assert_eq!(read_classifier(&bytes, &mut *back).unwrap().payload_len as usize, bytes.len() - HEADER_LEN);
         assert!(*back == *c);
 
-        // A classifier of the end effector's frame: kind 3, the same tensors.
-        c.input = ClassifierInput::EndEffector;
+        // A classifier of the end effector's frame: kind 5, the same tensors.
+        c.backbone.input = InputFrame::EndEffector;
         let relative = c.to_weight_file();
         assert_eq!((relative[6], relative.len()), (ModelKind::ClassifierEndEffector as u8, bytes.len()));
         let header = read_classifier(&relative, &mut *back).unwrap();
-        assert_eq!((header.kind, back.input), (ModelKind::ClassifierEndEffector, ClassifierInput::EndEffector));
+        assert_eq!((header.kind, back.backbone.input), (ModelKind::ClassifierEndEffector, InputFrame::EndEffector));
         assert!(*back == *c);
         read_classifier(&bytes, &mut *back).unwrap();
-        assert_eq!(back.input, ClassifierInput::World, "the kind sets the input frame");
+        assert_eq!(back.backbone.input, InputFrame::World, "the kind sets the input frame");
+
+        // Predictors of the end effector's frame: kinds 6 and 7, the tensors of 0 and 1.
+        for conditioned in [true, false] {
+            let mut p = Box::new(PredictorWeights::<f32>::zeroed(conditioned));
+            let world = p.to_weight_file();
+            p.backbone.input = InputFrame::EndEffector;
+            let relative = p.to_weight_file();
+            assert_eq!(relative.len(), world.len());
+            let mut back = Box::new(PredictorWeights::<f32>::zeroed(!conditioned));
+            let header = read_predictor(&relative, &mut *back).unwrap();
+            assert_eq!(header.kind.input(), InputFrame::EndEffector);
+            assert!(*back == *p);
+            read_predictor(&world, &mut *back).unwrap();
+            assert_eq!(back.backbone.input, InputFrame::World);
+        }
+    }
+
+    /// The header is not checksummed: two kinds with the same tensors differ in at least two
+    /// bits, so one flipped bit never reads as a valid model of the other frame.
+    #[test]
+    fn kinds_of_the_same_tensors_are_two_bits_apart() {
+        let tensors = |k: ModelKind| (k.is_classifier(), k.conditioned());
+        for a in ModelKind::ALL {
+            assert_eq!(ModelKind::from_byte(a as u8), Some(a));
+            for b in ModelKind::ALL.into_iter().filter(|&b| b != a && tensors(b) == tensors(a)) {
+                assert!((a as u8 ^ b as u8).count_ones() >= 2, "{a:?} and {b:?}");
+            }
+        }
     }
 
     #[test]

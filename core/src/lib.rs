@@ -18,9 +18,13 @@
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
 //! | [`backbone`] | DCT → fc_in → `depth` blocks (48 in the paper) → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
 //! | [`predictor`] | 10-frame forward, 25-frame rollout | `[10][27]`, `[25][27]` |
-//! | [`classifier`] | mean-pooled head, mode of 3 over a rollout; the window seen from the end effector ([`ClassifierInput`]) | `[2]` logits |
+//! | [`classifier`] | mean-pooled head, mode of 3 over a rollout | `[2]` logits |
 //! | [`verdict`] | hysteresis on the streamed verdict ([`verdict::VerdictFilter`]) | |
 //! | [`format`] | the weight file, its only parser | |
+//!
+//! Either model reads its window in the tracker's frame or relative to the robot's end effector
+//! ([`InputFrame`], the weight file's model kind); the backbone takes the end effector out of the
+//! DCT's DC row, so both run on the same window and the predictor's output stays in its frame.
 //!
 //! Weights are plain structs: on a microcontroller the root crate `intentmotion` generates them as
 //! `static` tables in flash from a weight file; on a host they are read from a file into a `Box`.
@@ -43,9 +47,11 @@
 //! }
 //! let window = Window::new(frames)?;
 //! let mut scratch = Scratch::new();
-//! let next = weights.forward(&window, Intention::Collaborative, &mut scratch);
+//! // A model of the world frame needs no end effector (`None`); one of `InputFrame::EndEffector`
+//! // needs the robot's, at the window's last frame.
+//! let next = weights.forward(&window, Intention::Collaborative, None, &mut scratch)?;
 //! assert_eq!(next[9], frames[FRAMES_IN - 1]);
-//! # Ok::<(), intentmotion_core::WindowError>(())
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
@@ -90,11 +96,11 @@ pub use classifier::{Classification, LabelledRollout};
 pub use dims::*;
 pub use element::Element;
 pub use element::Storage;
-pub use error::{ClassifyError, WindowError};
+pub use error::{EndEffectorError, WindowError};
 pub use format::{FormatError, ModelKind};
 pub use linear::{Linear, Matrix};
 pub use predictor::RolloutScratch;
 pub use protocol::{ProtocolError, Session};
 pub use stream::{FrameStream, StreamConfig, StreamError};
-pub use weights::{Backbone, Block, ClassifierInput, ClassifierWeights, Head, Horizon, PredictorWeights};
+pub use weights::{Backbone, Block, ClassifierWeights, Head, Horizon, InputFrame, PredictorWeights};
 pub use window::{Intention, PLAUSIBLE_LIMIT_M, Window};

@@ -1,10 +1,14 @@
 //! The motion predictor: one forward (10 frames) and a 25-frame prediction.
 //!
 //! ```text
-//! backbone(window, embedding[intention])  → z [27][50]          (DCT domain)
-//! IDCT rows 0..H of fc_out(z)             → [H][27]             (Backbone::motion)
-//! + window[49] (the last observed frame)  → H predicted frames
+//! backbone(window − origin, embedding[intention])  → z [27][50]   (DCT domain)
+//! IDCT rows 0..H of fc_out(z)                      → [H][27]      (Backbone::motion)
+//! + window[49] (the last observed frame)           → H predicted frames
 //! ```
+//! `origin` is `[0; 3]` for a predictor of the world frame (the paper's) and the robot's end
+//! effector at the window's last frame for one of [`InputFrame::EndEffector`](crate::InputFrame):
+//! the network sees the person relative to the gripper, and adding the last observed frame puts
+//! its prediction back in the window's frame.
 //! A 25-frame prediction ([`PredictorWeights::rollout`]) depends on the model's [`Horizon`]:
 //! a one-shot model (trained on 25-frame targets) takes IDCT rows 0..25 of one forward pass; a
 //! 10-frame model (the paper's) runs 3 forwards, each time sliding the 50-frame window by the
@@ -14,6 +18,7 @@ use crate::backbone::Scratch;
 use crate::dct::{IDCT_COLS, IDCT_COLS_ONE_SHOT, IDCT_ROW_SUMS, IDCT_ROW_SUMS_ONE_SHOT};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
+use crate::error::EndEffectorError;
 use crate::weights::{Horizon, PredictorWeights};
 use crate::window::{Intention, Window};
 
@@ -42,46 +47,67 @@ impl Default for RolloutScratch {
 impl<E: Element> PredictorWeights<E> {
     /// Predicts the 10 frames after `window` for a person with intention `intention`.
     /// A predictor without a trained embedding (`conditioned == false`) ignores `intention`.
-    pub fn forward(&self, window: &Window, intention: Intention, scratch: &mut Scratch) -> [Frame; FRAMES_OUT] {
-        self.forward_frames(window.frames(), intention, scratch)
+    /// `end_effector` is the robot's end effector at the window's last frame (metres, the
+    /// window's frame): a predictor of the world frame ignores it, one of the end effector's
+    /// frame needs it.
+    ///
+    /// # Errors
+    /// See [`Backbone::origin`](crate::Backbone::origin).
+    pub fn forward(
+        &self,
+        window: &Window,
+        intention: Intention,
+        end_effector: Option<[f32; 3]>,
+        scratch: &mut Scratch,
+    ) -> Result<[Frame; FRAMES_OUT], EndEffectorError> {
+        let origin = self.backbone.origin(end_effector)?;
+        Ok(self.forward_frames(window.frames(), origin, intention, scratch))
     }
 
     /// Predicts the 25 frames after `window`: one forward pass for a one-shot model, three
-    /// (autoregressively, 3 × 10 frames) for a 10-frame model.
+    /// (autoregressively, 3 × 10 frames) for a 10-frame model, every one seen from the same
+    /// `end_effector` (as in [`PredictorWeights::forward`]).
+    ///
+    /// # Errors
+    /// See [`Backbone::origin`](crate::Backbone::origin).
     pub fn rollout(
         &self,
         window: &Window,
         intention: Intention,
+        end_effector: Option<[f32; 3]>,
         scratch: &mut RolloutScratch,
-    ) -> [Frame; ROLLOUT_FRAMES] {
-        match self.horizon {
-            Horizon::OneShot => self.one_shot(window.frames(), intention, &mut scratch.forward),
+    ) -> Result<[Frame; ROLLOUT_FRAMES], EndEffectorError> {
+        let origin = self.backbone.origin(end_effector)?;
+        Ok(match self.horizon {
+            Horizon::OneShot => self.one_shot(window.frames(), origin, intention, &mut scratch.forward),
             Horizon::Rollout => {
-                rollout(window, scratch, |frames, forward| self.forward_frames(frames, intention, forward))
+                rollout(window, scratch, |frames, forward| self.forward_frames(frames, origin, intention, forward))
             }
-        }
+        })
     }
 
-    /// The first 10 frames of one forward pass (for a one-shot model: the first 10 of its 25,
-    /// computed alone, which gives the same values).
+    /// The first 10 frames of one forward pass seen from `origin` (for a one-shot model: the
+    /// first 10 of its 25, computed alone, which gives the same values).
     pub(crate) fn forward_frames(
         &self,
         frames: &[Frame; FRAMES_IN],
+        origin: [f32; 3],
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; FRAMES_OUT] {
-        self.backbone.forward(frames, &[0.0; 3], self.offset(intention), scratch);
+        self.backbone.forward(frames, &origin, self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)
     }
 
-    /// All 25 frames of one forward pass (IDCT rows 0..25).
+    /// All 25 frames of one forward pass (IDCT rows 0..25) seen from `origin`.
     pub(crate) fn one_shot(
         &self,
         frames: &[Frame; FRAMES_IN],
+        origin: [f32; 3],
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; ONE_SHOT_FRAMES] {
-        self.backbone.forward(frames, &[0.0; 3], self.offset(intention), scratch);
+        self.backbone.forward(frames, &origin, self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
     }
 
@@ -153,27 +179,63 @@ mod tests {
     fn a_shallow_backbone_runs_only_its_blocks() {
         let (w, mut scratch) = (window(), Box::new(Scratch::new()));
         let deep = busy(Horizon::Rollout);
-        let deep_out = deep.forward(&w, Intention::Collaborative, &mut scratch);
+        let deep_out = deep.forward(&w, Intention::Collaborative, None, &mut scratch).unwrap();
         let mut shallow = deep.clone();
         shallow.backbone.depth = 2;
-        let shallow_out = shallow.forward(&w, Intention::Collaborative, &mut scratch);
+        let shallow_out = shallow.forward(&w, Intention::Collaborative, None, &mut scratch).unwrap();
         assert_ne!(shallow_out, deep_out, "block 2 of the busy predictor does something");
         assert_eq!(shallow.parameters(), deep.parameters() - 46 * (FRAMES_IN * FRAMES_IN + FRAMES_IN + 2 * FEATURES));
         shallow.backbone.blocks[2] = Block::zeroed();
         shallow.backbone.depth = BLOCKS;
-        assert_eq!(shallow.forward(&w, Intention::Collaborative, &mut scratch), shallow_out);
+        assert_eq!(shallow.forward(&w, Intention::Collaborative, None, &mut scratch).unwrap(), shallow_out);
+    }
+
+    /// A predictor of the end effector's frame is translation-equivariant: the same motion and
+    /// end effector shifted by `d` are predicted shifted by `d` (to within the rounding of the
+    /// DC shift), at every step of a rollout; a zero origin is the world frame's bit for bit.
+    #[test]
+    fn the_end_effector_frame_moves_the_prediction_with_the_scene() {
+        let mut scratch = Box::new(RolloutScratch::new());
+        for horizon in [Horizon::Rollout, Horizon::OneShot] {
+            let mut relative = busy(horizon);
+            let world = relative.clone();
+            relative.backbone.input = crate::InputFrame::EndEffector;
+            let (d, ee) = ([1.5f32, -2.0, 0.25], [0.3f32, 0.1, 1.0]);
+            let w = window();
+            let moved = Window::new(w.frames().map(|f| core::array::from_fn(|k| f[k] + d[k % 3]))).unwrap();
+            let here = relative.rollout(&w, Intention::Collaborative, Some(ee), &mut scratch).unwrap();
+            let there_ee = core::array::from_fn(|k| ee[k] + d[k]);
+            let there = relative.rollout(&moved, Intention::Collaborative, Some(there_ee), &mut scratch).unwrap();
+            let in_world = world.rollout(&moved, Intention::Collaborative, None, &mut scratch).unwrap();
+            let mut seen = 0.0f32;
+            for (a, b) in here.iter().zip(&there) {
+                for k in 0..FEATURES {
+                    assert!((a[k] + d[k % 3] - b[k]).abs() < 2e-5, "{horizon:?}: {} vs {}", a[k] + d[k % 3], b[k]);
+                }
+            }
+            for (a, b) in there.iter().zip(&in_world) {
+                seen = a.iter().zip(b).fold(seen, |m, (x, y)| m.max((x - y).abs()));
+            }
+            assert!(seen > 1e-3, "the world-frame model must see the shift ({seen})");
+            let zero = relative.rollout(&w, Intention::Collaborative, Some([0.0; 3]), &mut scratch).unwrap();
+            assert_eq!(zero, world.rollout(&w, Intention::Collaborative, None, &mut scratch).unwrap());
+            assert_eq!(
+                relative.forward(&w, Intention::Collaborative, None, &mut scratch.forward),
+                Err(EndEffectorError::NoEndEffector)
+            );
+        }
     }
 
     #[test]
     fn one_shot_and_rollout_horizons() {
         let (w, mut scratch) = (window(), Box::new(RolloutScratch::new()));
         let one_shot = busy(Horizon::OneShot);
-        let all = one_shot.rollout(&w, Intention::NonCollaborative, &mut scratch);
-        let first = one_shot.forward(&w, Intention::NonCollaborative, &mut scratch.forward);
+        let all = one_shot.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
+        let first = one_shot.forward(&w, Intention::NonCollaborative, None, &mut scratch.forward).unwrap();
         assert_eq!(all[..FRAMES_OUT], first[..]);
-        assert_eq!(all, one_shot.one_shot(w.frames(), Intention::NonCollaborative, &mut scratch.forward));
+        assert_eq!(all, one_shot.one_shot(w.frames(), [0.0; 3], Intention::NonCollaborative, &mut scratch.forward));
         let ten = busy(Horizon::Rollout);
-        let rolled = ten.rollout(&w, Intention::NonCollaborative, &mut scratch);
+        let rolled = ten.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
         assert_eq!(rolled[..FRAMES_OUT], first[..], "same weights, same first forward");
         assert_ne!(rolled[FRAMES_OUT..], all[FRAMES_OUT..], "steps 2 and 3 slide the window");
     }

@@ -112,7 +112,7 @@ impl<const IN: usize, const OUT: usize> Linear<f32, IN, OUT> {
 
 impl Backbone<f32> {
     /// Every used temporal matrix quantized (unused blocks stay zeroed); fc_in, fc_out, LayerNorm
-    /// parameters and biases unchanged (f32).
+    /// parameters, biases and the input frame unchanged (f32).
     pub fn quantize(&self) -> Backbone<i8> {
         Backbone {
             fc_in: self.fc_in.clone(),
@@ -128,6 +128,7 @@ impl Backbone<f32> {
             }),
             depth: self.depth,
             fc_out: self.fc_out.clone(),
+            input: self.input,
         }
     }
 }
@@ -151,7 +152,6 @@ impl ClassifierWeights<f32> {
         ClassifierWeights {
             backbone: self.backbone.quantize(),
             head: Head { hidden1: hidden1.quantize(), hidden2: hidden2.quantize(), logits: logits.quantize() },
-            input: self.input,
         }
     }
 }

@@ -510,8 +510,8 @@ mod tests {
         assert_eq!(window, expected);
         let weights = predictor();
         let mut scratch = Scratch::new();
-        let got = weights.forward(&window, Intention::NonCollaborative, &mut scratch);
-        assert_eq!(got, weights.forward(&expected, Intention::NonCollaborative, &mut scratch));
+        let got = weights.forward(&window, Intention::NonCollaborative, None, &mut scratch).unwrap();
+        assert_eq!(got, weights.forward(&expected, Intention::NonCollaborative, None, &mut scratch).unwrap());
         assert_ne!(got[0], frame(49), "the test predictor must not be trivial");
     }
 

@@ -50,6 +50,8 @@ pub struct Backbone<E: Element> {
     pub depth: usize,
     /// Linear 27→27 applied to each of the 50 DCT rows after the blocks (f32 in every storage).
     pub fc_out: Linear<f32, FEATURES, FEATURES>,
+    /// The frame it reads its window in (the weight file's model kind).
+    pub input: InputFrame,
 }
 
 /// How many frames one forward pass of a predictor was trained to predict.
@@ -97,18 +99,21 @@ pub struct Head<E: Element> {
     pub logits: Linear<E, HEAD_HIDDEN2, INTENTIONS>,
 }
 
-/// The frame of reference a classifier reads its window in.
+/// The frame of reference a model reads its window in (the weight file's model kind).
 ///
 /// A robot knows where its own end effector is. Relative to it, "the person's hand is at the
 /// gripper" and "the person walks off with the object" look the same wherever the handover
-/// happens in the room, which the world frame's absolute positions do not show.
+/// happens in the room, which the world frame's absolute positions do not show. A predictor of
+/// the end effector's frame predicts in that frame too and adds the last observed frame back
+/// (its output is in the window's frame), so the same motion shifted anywhere on the floor, end
+/// effector with it, is predicted shifted by the same amount.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum ClassifierInput {
-    /// The tracker's frame, as the window comes (the paper's classifier).
+pub enum InputFrame {
+    /// The tracker's frame, as the window comes (the paper's models).
     World,
     /// Every joint minus the robot's end effector at the window's last frame (one `[3]` offset
-    /// for the whole window; the classifier needs that position with each window).
+    /// for the whole window; the model needs that position with each window).
     EndEffector,
 }
 
@@ -119,8 +124,6 @@ pub struct ClassifierWeights<E: Element> {
     pub backbone: Backbone<E>,
     /// The head on the mean of DCT rows 0..10 of fc_out's output.
     pub head: Head<E>,
-    /// The frame it reads its window in (the weight file's model kind).
-    pub input: ClassifierInput,
 }
 
 impl<E: Element> Block<E> {
@@ -148,13 +151,15 @@ impl<E: Element> Block<E> {
 }
 
 impl<E: Element> Backbone<E> {
-    /// All layers zero (LayerNorm identity), the paper's 48 blocks: predicts "the last frame repeated".
+    /// All layers zero (LayerNorm identity), the paper's 48 blocks, the world frame: predicts "the
+    /// last frame repeated".
     pub fn zeroed() -> Self {
         Self {
             fc_in: Linear::zeroed(),
             blocks: core::array::from_fn(|_| Block::zeroed()),
             depth: BLOCKS,
             fc_out: Linear::zeroed(),
+            input: InputFrame::World,
         }
     }
 
@@ -222,7 +227,6 @@ impl<E: Element> ClassifierWeights<E> {
         Self {
             backbone: Backbone::zeroed(),
             head: Head { hidden1: Linear::zeroed(), hidden2: Linear::zeroed(), logits: Linear::zeroed() },
-            input: ClassifierInput::World,
         }
     }
 

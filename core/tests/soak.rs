@@ -31,7 +31,7 @@ use intentmotion_core::protocol::{
 };
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
 use intentmotion_core::{
-    ClassifierInput, ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Frame, Intention, JOINTS, PredictorWeights,
+    ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Frame, InputFrame, Intention, JOINTS, PredictorWeights,
     ROLLOUT_FRAMES, RolloutScratch, Scratch,
 };
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
@@ -196,8 +196,9 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
     predictor.visit(&mut Fill(&mut rng)).unwrap();
     let mut classifier = Box::new(ClassifierWeights::<f32>::zeroed());
     classifier.visit(&mut Fill(&mut rng)).unwrap();
-    // It sees each window from the robot's end effector, which most frames carry.
-    classifier.input = ClassifierInput::EndEffector;
+    // Both see each window from the robot's end effector, which most frames carry.
+    classifier.backbone.input = InputFrame::EndEffector;
+    predictor.backbone.input = InputFrame::EndEffector;
     let config = StreamConfig::DEFAULT;
     let mut session = Box::new(Session::new(&*predictor, &*classifier, config));
     let mut reference = Box::new(FrameStream::new(config));
@@ -364,31 +365,32 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                     counts.not_ready += 1;
                     expect_reply(&Err(ProtocolError::Stream(error)))
                 }
-                Ok(window) => {
+                Ok(window) => 'expect: {
                     counts.predictions += 1;
                     let s = &mut *scratch;
                     let classified = classifier.classify(&window, reference_ee, &mut forward);
                     if kind == 4 {
-                        expect_reply(&classified.map(Response::Classification).map_err(ProtocolError::Classify))
-                    } else if let (None, Err(error)) = (intention, classified) {
-                        counts.no_ee_commands += 1;
-                        expect_reply(&Err(ProtocolError::Classify(error)))
+                        expect_reply(&classified.map(Response::Classification).map_err(ProtocolError::EndEffector))
                     } else {
+                        let chosen = match (intention, classified) {
+                            (Some(i), _) => Ok(i),
+                            (None, classified) => classified.map(|c| c.intention),
+                        };
                         let mut frames = [[0.0; FEATURES]; ROLLOUT_FRAMES];
-                        let chosen = match (intention, rollout) {
-                            (Some(i), true) => {
-                                frames = predictor.rollout(&window, i, s);
-                                i
+                        let predicted = chosen.and_then(|i| {
+                            if rollout {
+                                frames = predictor.rollout(&window, i, reference_ee, s)?;
+                            } else {
+                                let next = predictor.forward(&window, i, reference_ee, &mut forward)?;
+                                frames[..FRAMES_OUT].copy_from_slice(&next);
                             }
-                            (None, true) => {
-                                let i = classified.unwrap().intention;
-                                frames = predictor.rollout(&window, i, s);
-                                i
-                            }
-                            (given, false) => {
-                                let i = given.unwrap_or_else(|| classified.unwrap().intention);
-                                frames[..FRAMES_OUT].copy_from_slice(&predictor.forward(&window, i, &mut forward));
-                                i
+                            Ok(i)
+                        });
+                        let chosen = match predicted {
+                            Ok(i) => i,
+                            Err(error) => {
+                                counts.no_ee_commands += 1;
+                                break 'expect expect_reply(&Err(ProtocolError::EndEffector(error)));
                             }
                         };
                         let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };

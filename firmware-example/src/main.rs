@@ -133,15 +133,21 @@ fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout
         report.check(format_args!("{name}: the input is a valid window"), false);
         return;
     };
-    for intention in Intention::ALL {
-        let (i, got) = (intention.label(), PREDICTOR.forward(&window, intention, scratch));
-        report.frames(format_args!("{name}: forward, intention {i}"), &got, case.forward[i]);
-    }
-    for intention in Intention::ALL {
-        let (i, got) = (intention.label(), PREDICTOR.rollout(&window, intention, rollout));
-        report.frames(format_args!("{name}: rollout, intention {i}"), &got, case.rollout[i]);
-    }
     let ee = Some(case.end_effector.map(f32::from_bits));
+    for intention in Intention::ALL {
+        let i = intention.label();
+        match PREDICTOR.forward(&window, intention, ee, scratch) {
+            Ok(got) => report.frames(format_args!("{name}: forward, intention {i}"), &got, case.forward[i]),
+            Err(_) => report.check(format_args!("{name}: forward, intention {i}: the predictor runs"), false),
+        };
+    }
+    for intention in Intention::ALL {
+        let i = intention.label();
+        match PREDICTOR.rollout(&window, intention, ee, rollout) {
+            Ok(got) => report.frames(format_args!("{name}: rollout, intention {i}"), &got, case.rollout[i]),
+            Err(_) => report.check(format_args!("{name}: rollout, intention {i}: the predictor runs"), false),
+        };
+    }
     let (Ok(class), Ok(labelled)) =
         (CLASSIFIER.classify(&window, ee, scratch), CLASSIFIER.rollout_with(&PREDICTOR, &window, ee, rollout))
     else {
@@ -208,8 +214,8 @@ fn is_error(text: &[u8], code: &str) -> bool {
 /// Peak stack, sizes and the instruction-count markers (walking window).
 fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mut [u8; REPLY_CAPACITY]) {
     let Some(window) = window_of(CASES[1].window) else { return };
-    let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, scratch));
     let ee = Some(CASES[1].end_effector.map(f32::from_bits));
+    let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, ee, scratch));
     let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, ee, scratch));
     let pipeline = br#"{"cmd":"predict","frames":25}"#;
     let (_, line) = measure::peak_stack(|| session.handle_line(pipeline, reply));
@@ -227,7 +233,11 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
         size_of::<Scratch>(),
         REPLY_CAPACITY
     );
-    measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, scratch));
+    if measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, black_box(ee), scratch))
+        .is_err()
+    {
+        say!("FAIL the measured predictor needs an end effector it was not given");
+    }
     if measure::counted(|| CLASSIFIER.classify(black_box(&window), black_box(ee), scratch)).is_err() {
         say!("FAIL the measured classifier needs an end effector it was not given");
     }

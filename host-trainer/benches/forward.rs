@@ -46,10 +46,10 @@ fn bench(c: &mut Criterion) {
     let mut scratch = Box::new(Scratch::new());
     let mut rollout = Box::new(RolloutScratch::new());
     c.bench_function("core predictor forward", |b| {
-        b.iter(|| predictor.forward(black_box(&window), Intention::Collaborative, &mut scratch))
+        b.iter(|| predictor.forward(black_box(&window), Intention::Collaborative, None, &mut scratch))
     });
     c.bench_function("core predictor rollout25", |b| {
-        b.iter(|| predictor.rollout(black_box(&window), Intention::Collaborative, &mut rollout))
+        b.iter(|| predictor.rollout(black_box(&window), Intention::Collaborative, None, &mut rollout))
     });
     c.bench_function("core classifier forward", |b| {
         b.iter(|| classifier.classify(black_box(&window), black_box(Some([0.5, -1.0, 1.0])), &mut scratch))

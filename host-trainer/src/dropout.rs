@@ -103,7 +103,12 @@ pub fn evaluate_dropout(
             windows += 1;
             let (true, Ok(window)) = (sent, stream.window()) else { continue };
             let intention = intention_of(window_label(&trial.intention[t + 1..t + 1 + ROLLOUT_FRAMES]));
-            motion.add(&predictor.rollout(&window, intention, &mut scratch), truth, hand);
+            // The robot's end effector is not lost with the tracker's joints.
+            let ee = trial.end_effector.get(t).copied();
+            let predicted = predictor.rollout(&window, intention, ee, &mut scratch).map_err(|error| {
+                EvalError::EndEffector { trial: trial.name.clone(), start: t + 1 - FRAMES_IN, error }
+            })?;
+            motion.add(&predicted, truth, hand);
             ready += 1;
         }
     }

@@ -12,7 +12,7 @@
 use std::fmt;
 
 use intentmotion_core::{
-    ClassifierWeights, ClassifyError, Element, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Scratch,
+    ClassifierWeights, Element, EndEffectorError, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Scratch,
     Window, WindowError,
 };
 
@@ -122,14 +122,14 @@ pub enum EvalError {
         /// What is wrong.
         error: WindowError,
     },
-    /// The classifier could not classify a window (its end effector is not a plausible point).
-    Classify {
+    /// A model could not run on a window (its end effector is not a plausible point).
+    EndEffector {
         /// The trial.
         trial: String,
         /// The window's first frame.
         start: usize,
         /// What is wrong.
-        error: ClassifyError,
+        error: EndEffectorError,
     },
 }
 
@@ -142,7 +142,7 @@ impl fmt::Display for EvalError {
                 write!(f, "a classifier every {every} frames needs windows 1 frame apart (--stride 1), not {stride}")
             }
             Self::BadWindow { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
-            Self::Classify { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
+            Self::EndEffector { trial, start, error } => write!(f, "{trial}: window at frame {start}: {error}"),
         }
     }
 }
@@ -258,17 +258,17 @@ fn window(trials: &[Trial], w: &Windows, i: usize) -> Result<Window, EvalError> 
     })
 }
 
-/// The end effector at window `i`'s last input frame: the point a classifier of the end
-/// effector's frame sees it from.
+/// The end effector at window `i`'s last input frame: the point a model of the end effector's
+/// frame sees it from.
 fn end_effector(w: &Windows, i: usize) -> Option<[f32; 3]> {
     w.input_end_effectors().get(i).copied()
 }
 
 /// `result`, or an error naming window `i`.
-fn named<T>(trials: &[Trial], w: &Windows, i: usize, result: Result<T, ClassifyError>) -> Result<T, EvalError> {
+fn named<T>(trials: &[Trial], w: &Windows, i: usize, result: Result<T, EndEffectorError>) -> Result<T, EvalError> {
     result.map_err(|error| {
         let (trial, start) = place(trials, w, i);
-        EvalError::Classify { trial, start, error }
+        EvalError::EndEffector { trial, start, error }
     })
 }
 
@@ -297,12 +297,12 @@ fn evaluate_range<E: Element>(
         if models.predictor.is_none() && models.classifier.is_none() {
             continue;
         }
-        let win = window(trials, w, i)?;
+        let (win, ee) = (window(trials, w, i)?, end_effector(w, i));
         if let Some(p) = models.predictor {
-            sums.true_intention.add(&p.rollout(&win, intention_of(label), &mut scratch), truth, hand);
+            let predicted = named(trials, w, i, p.rollout(&win, intention_of(label), ee, &mut scratch))?;
+            sums.true_intention.add(&predicted, truth, hand);
         }
         if let Some(c) = models.classifier {
-            let ee = end_effector(w, i);
             let labelled = match models.predictor {
                 Some(p) => {
                     let labelled = named(trials, w, i, c.rollout_with(p, &win, ee, &mut scratch))?;
@@ -339,9 +339,11 @@ fn trajectory<E: Element>(
 ) -> Result<Trajectory, EvalError> {
     let (input, truth) = (w.input(i), w.target(i));
     let predicted = match predictor {
-        Some(p) => p
-            .rollout(&window(trials, w, i)?, intention_of(w.intentions()[i]), &mut Box::new(RolloutScratch::new()))
-            .to_vec(),
+        Some(p) => {
+            let (win, intention) = (window(trials, w, i)?, intention_of(w.intentions()[i]));
+            let predicted = p.rollout(&win, intention, end_effector(w, i), &mut Box::new(RolloutScratch::new()));
+            named(trials, w, i, predicted)?.to_vec()
+        }
         None => constant_velocity(input, truth.len()),
     };
     Ok(Trajectory {

@@ -14,9 +14,7 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use indicatif::{ProgressBar, ProgressStyle};
-use intentmotion_core::{
-    ClassifierInput, ClassifierWeights, FEATURES, FRAMES_IN, Horizon, INTENTIONS, PredictorWeights,
-};
+use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Horizon, INTENTIONS, InputFrame, PredictorWeights};
 use rand::Rng;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -80,9 +78,9 @@ pub struct TrainConfig {
     pub end_effector: EndEffectorFrame,
     /// Classifier only: cross-entropy class weights.
     pub class_weighting: ClassWeighting,
-    /// Classifier only: the frame it sees its windows in (the world, or the end effector at each
-    /// window's last input frame).
-    pub classifier_input: ClassifierInput,
+    /// The frame the model sees its windows in (the world, or the end effector at each window's
+    /// last input frame).
+    pub input: InputFrame,
     /// Threads: each computes the loss and gradients of one shard of the batch (the weights
     /// depend on this number only through f32 rounding of the gradient sum).
     pub threads: usize,
@@ -103,18 +101,18 @@ impl TrainConfig {
     /// → 0.00001, warm-up 250, …, seed 888, threads 2, blocks 48`. A `classifier`'s line names
     /// its class weights instead of what only a predictor uses (`L_c`'s end effector, the horizon).
     pub fn summary(&self, classifier: bool) -> String {
+        let input = match self.input {
+            InputFrame::World => "world",
+            InputFrame::EndEffector => "end-effector",
+        };
         let head = if classifier {
-            let input = match self.classifier_input {
-                ClassifierInput::World => "world",
-                ClassifierInput::EndEffector => "end-effector",
-            };
             format!("losses {} + cross-entropy (class weights {:?}); input {input}", self.losses, self.class_weighting)
         } else {
             let ee = match self.end_effector {
                 EndEffectorFrame::LastTarget => "last target",
                 EndEffectorFrame::LastInput => "last input",
             };
-            format!("losses {}; end effector {ee}; horizon {}", self.losses, self.horizon.frames())
+            format!("losses {}; end effector {ee}; horizon {}; input {input}", self.losses, self.horizon.frames())
         };
         let augment = if self.augment.is_on() {
             format!(", augment ±{}° ±{} m", self.augment.yaw_deg, self.augment.shift_m)
@@ -152,7 +150,7 @@ impl Default for TrainConfig {
             losses: LossConfig::FULL,
             end_effector: EndEffectorFrame::LastTarget,
             class_weighting: ClassWeighting::None,
-            classifier_input: ClassifierInput::World,
+            input: InputFrame::World,
             threads: 2,
             horizon: Horizon::Rollout,
             blocks: intentmotion_core::BLOCKS,
@@ -582,7 +580,7 @@ struct HostBatch {
 /// The batch of windows `indices`, each reversed where `reversed` says, moved by its `moves`
 /// entry (`moves` empty: none is moved) and, if `relative`, seen from the end effector at its
 /// last input frame (after the reversal and the move; every joint and the end effector minus
-/// it: a classifier of [`ClassifierInput::EndEffector`]).
+/// it: a model of [`InputFrame::EndEffector`]).
 fn host_batch(
     windows: &Windows,
     indices: &[usize],
@@ -670,7 +668,7 @@ type ShardResult = (Vec<(&'static str, f32)>, Vec<Option<Vec<f32>>>);
 /// Forward and backward pass of one shard of a batch.
 fn shard_step(net: &Net, cfg: &TrainConfig, windows: &Windows, shard: Shard<'_>) -> candle_core::Result<ShardResult> {
     let dev = Device::Cpu;
-    let relative = matches!(net, Net::Classifier(_)) && cfg.classifier_input == ClassifierInput::EndEffector;
+    let relative = cfg.input == InputFrame::EndEffector;
     let host = host_batch(windows, shard.indices, shard.reversed, shard.moves, cfg.end_effector, relative);
     let inputs = Tensor::from_slice(&host.inputs, (shard.indices.len(), FRAMES_IN, FEATURES), &dev)?;
     let terms = net.terms(&cfg.losses, &inputs, &targets(&host, shard.weights, shard.norm, &dev)?)?;
@@ -920,7 +918,9 @@ pub fn train_predictor(
     let model = predictor_model(cfg.seed, conditioned, cfg.horizon, cfg.blocks, init)?;
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::train(cfg.horizon) });
     let history = train(&Net::Predictor(model.clone()), &windows, cfg, order, quiet)?;
-    Ok(Trained { weights: model.to_weights()?, history, windows: windows.len() })
+    let mut weights = model.to_weights()?;
+    weights.backbone.input = cfg.input;
+    Ok(Trained { weights, history, windows: windows.len() })
 }
 
 /// Trains a classifier on every trial of `trials` (see [`train_predictor`]; windows `50 + 10`).
@@ -946,7 +946,7 @@ pub fn train_classifier(
     let model = classifier_model(cfg.seed, cfg.blocks, init)?;
     let history = train(&Net::Classifier(model.clone()), &windows, cfg, order, quiet)?;
     let mut weights = model.to_weights()?;
-    weights.input = cfg.classifier_input;
+    weights.backbone.input = cfg.input;
     Ok(Trained { weights, history, windows: windows.len() })
 }
 

@@ -4,7 +4,8 @@
 
 use candle_core::{Device, Tensor, Var};
 use intentmotion_core::{
-    ClassifierWeights, FEATURES, FRAMES_IN, Horizon, Intention, PredictorWeights, RolloutScratch, Scratch, Window,
+    ClassifierWeights, FEATURES, FRAMES_IN, Horizon, InputFrame, Intention, PredictorWeights, RolloutScratch, Scratch,
+    Window,
 };
 use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::data::{SyntheticConfig, Trial, WindowSpec, generate, windows};
@@ -80,9 +81,9 @@ fn check_predictor_forward(horizon: Horizon, seed: u64) {
             let intention = Intention::from_label(l as usize).unwrap();
             match horizon {
                 Horizon::Rollout => {
-                    weights.forward(w, intention, &mut Box::new(Scratch::new())).as_flattened().to_vec()
+                    weights.forward(w, intention, None, &mut Box::new(Scratch::new())).unwrap().as_flattened().to_vec()
                 }
-                Horizon::OneShot => weights.rollout(w, intention, &mut scratch).as_flattened().to_vec(),
+                Horizon::OneShot => weights.rollout(w, intention, None, &mut scratch).unwrap().as_flattened().to_vec(),
             }
         })
         .collect();
@@ -257,6 +258,47 @@ fn a_short_run_reduces_the_loss_and_is_deterministic() {
         train_predictor(&data.trials, 3, true, None, &short, BatchOrder::Seeded, true).unwrap(),
     );
     assert_eq!(a.weights, b.weights, "same seed, different weights");
+}
+
+/// A model of the end effector's frame trains on the person relative to the end effector: the
+/// same trials moved on the floor, end effector with them, give the same losses (the same
+/// relative windows, to f32 rounding of the shift), where a model of the world frame sees the
+/// move once its first updates have reached fc_in; the trained weights say their frame.
+#[test]
+fn an_end_effector_frame_model_does_not_see_where_the_scene_is() {
+    let data = generate(SyntheticConfig { trials: 6, ..SyntheticConfig::default() });
+    let shift = [1.5f32, -2.0, 0.0];
+    let mut moved = data.trials.clone();
+    for trial in &mut moved {
+        trial.frames.iter_mut().flatten().enumerate().for_each(|(k, v)| *v += shift[k % 3]);
+        trial.end_effector.iter_mut().flatten().enumerate().for_each(|(k, v)| *v += shift[k % 3]);
+    }
+    let first_loss = |trials: &[Trial], input: InputFrame, classifier: bool| {
+        let cfg = TrainConfig { iters: 4, batch: 8, lr_max: 1e-4, input, ..TrainConfig::default() };
+        if classifier {
+            let trained = train_classifier(trials, 3, None, &cfg, BatchOrder::Seeded, true).unwrap();
+            assert_eq!(trained.weights.backbone.input, input);
+            trained.history.total[3]
+        } else {
+            let trained = train_predictor(trials, 3, true, None, &cfg, BatchOrder::Seeded, true).unwrap();
+            assert_eq!(trained.weights.backbone.input, input);
+            trained.history.total[3]
+        }
+    };
+    for classifier in [false, true] {
+        let (here, there) = (
+            first_loss(&data.trials, InputFrame::EndEffector, classifier),
+            first_loss(&moved, InputFrame::EndEffector, classifier),
+        );
+        println!("classifier {classifier}, end effector: {here} vs {there}");
+        assert!((here - there).abs() <= 1e-4 * here.abs(), "classifier {classifier}: {here} vs {there}");
+        let (here, there) = (
+            first_loss(&data.trials, InputFrame::World, classifier),
+            first_loss(&moved, InputFrame::World, classifier),
+        );
+        println!("classifier {classifier}, world: {here} vs {there}");
+        assert!((here - there).abs() > 1e-3 * here.abs(), "classifier {classifier}: the world frame must see the move");
+    }
 }
 
 /// Floor-plane augmentation changes what a run trains on, deterministically per seed and thread

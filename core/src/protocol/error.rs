@@ -3,7 +3,7 @@
 use core::fmt;
 
 use crate::dims::FEATURES;
-use crate::error::ClassifyError;
+use crate::error::EndEffectorError;
 use crate::stream::StreamError;
 
 /// Why a line was rejected. See the [protocol module docs](super) for the codes.
@@ -59,9 +59,9 @@ pub enum ProtocolError {
     },
     /// The stream rejected the frame, or has no window yet.
     Stream(StreamError),
-    /// The classifier could not classify the window (it needs the end effector: `"ee"` in the
-    /// last frame).
-    Classify(ClassifyError),
+    /// A model that sees its window from the end effector could not run: the last frame carried
+    /// no `"ee"`, or a bad one.
+    EndEffector(EndEffectorError),
 }
 
 impl ProtocolError {
@@ -82,8 +82,8 @@ impl ProtocolError {
             Self::Stream(StreamError::OutOfOrder { .. }) => "out_of_order",
             Self::Stream(StreamError::InvalidMask { .. }) => "bad_mask",
             Self::Stream(StreamError::Invalid(_)) => "invalid_window",
-            Self::Classify(ClassifyError::NoEndEffector) => "no_end_effector",
-            Self::Classify(ClassifyError::BadEndEffector { .. }) => "bad_end_effector",
+            Self::EndEffector(EndEffectorError::NoEndEffector) => "no_end_effector",
+            Self::EndEffector(EndEffectorError::BadEndEffector { .. }) => "bad_end_effector",
         }
     }
 }
@@ -94,9 +94,9 @@ impl From<StreamError> for ProtocolError {
     }
 }
 
-impl From<ClassifyError> for ProtocolError {
-    fn from(error: ClassifyError) -> Self {
-        Self::Classify(error)
+impl From<EndEffectorError> for ProtocolError {
+    fn from(error: EndEffectorError) -> Self {
+        Self::EndEffector(error)
     }
 }
 
@@ -120,10 +120,10 @@ impl fmt::Display for ProtocolError {
                 write!(f, "checksum {sent:08x} is not the line's CRC-32, {computed:08x}")
             }
             Self::Stream(error) => fmt::Display::fmt(error, f),
-            Self::Classify(ClassifyError::NoEndEffector) => {
-                f.write_str("the classifier sees the window from the end effector: send \"ee\":[x,y,z] with each frame")
+            Self::EndEffector(EndEffectorError::NoEndEffector) => {
+                f.write_str("the model sees the window from the end effector: send \"ee\":[x,y,z] with each frame")
             }
-            Self::Classify(error) => fmt::Display::fmt(error, f),
+            Self::EndEffector(error) => fmt::Display::fmt(error, f),
         }
     }
 }

@@ -28,8 +28,8 @@ pub struct Session<'w, P: Element, C: Element> {
     /// The hysteresis between the classifier's verdicts and that intention (`StreamConfig`'s
     /// intention hold).
     filter: VerdictFilter,
-    /// The robot's end effector sent with the last accepted frame (`"ee"`), the point a
-    /// classifier of [`ClassifierInput::EndEffector`](crate::ClassifierInput) sees the window from.
+    /// The robot's end effector sent with the last accepted frame (`"ee"`), the point a model of
+    /// [`InputFrame::EndEffector`](crate::InputFrame) sees the window from.
     end_effector: Option<[f32; 3]>,
 }
 
@@ -93,8 +93,8 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     ///
     /// # Errors
     /// [`ProtocolError::Stream`]: the frame was rejected, or no window is ready for a command;
-    /// [`ProtocolError::Classify`]: a command needs a classifier of the end effector's frame and
-    /// the last frame carried no end effector.
+    /// [`ProtocolError::EndEffector`]: a command needs a model of the end effector's frame and
+    /// the last frame carried no (plausible) end effector.
     pub fn execute(&mut self, request: Request) -> Result<Response<'_>, ProtocolError> {
         match request {
             Request::Frame { timestamp, joints, valid, end_effector } => {
@@ -153,7 +153,8 @@ impl<'s> Work<'s> {
     /// predictor, the classifier and the session's `classifier_every`.
     ///
     /// # Errors
-    /// [`ProtocolError::Classify`] when the classifier runs and cannot classify.
+    /// [`ProtocolError::EndEffector`] when a model that runs needs the end effector and the last
+    /// frame carried none.
     fn answer<P: Element, C: Element>(
         self,
         models: (&PredictorWeights<P>, &ClassifierWeights<C>, u8),
@@ -188,9 +189,9 @@ impl<'s> Work<'s> {
             }
         };
         if rollout {
-            *prediction = predictor.rollout(window, intention, scratch);
+            *prediction = predictor.rollout(window, intention, end_effector, scratch)?;
         } else {
-            let next = predictor.forward(window, intention, &mut scratch.forward);
+            let next = predictor.forward(window, intention, end_effector, &mut scratch.forward)?;
             for (dst, src) in prediction.iter_mut().zip(&next) {
                 *dst = *src;
             }
@@ -336,22 +337,22 @@ mod tests {
         let mut scratch = RolloutScratch::new();
         let (p, c) = (&models.predictor, &models.classifier);
 
-        let next = p.forward(&window, Intention::NonCollaborative, &mut scratch.forward);
+        let next = p.forward(&window, Intention::NonCollaborative, None, &mut scratch.forward).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":1}"#));
         assert_eq!((bits(&got), label), (bits(&next), 1));
         assert_ne!(next[0], frame(49), "the test predictor must not be trivial");
 
-        let rollout = p.rollout(&window, Intention::Collaborative, &mut scratch);
+        let rollout = p.rollout(&window, Intention::Collaborative, None, &mut scratch).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":0,"frames":25}"#));
         assert_eq!((bits(&got), label), (bits(&rollout), 0));
 
         let class = c.classify(&window, None, &mut scratch.forward).unwrap();
         assert_eq!(class.intention, Intention::NonCollaborative);
-        let next = p.forward(&window, class.intention, &mut scratch.forward);
+        let next = p.forward(&window, class.intention, None, &mut scratch.forward).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#));
         assert_eq!((bits(&got), label), (bits(&next), 1));
 
-        let rollout = p.rollout(&window, class.intention, &mut scratch);
+        let rollout = p.rollout(&window, class.intention, None, &mut scratch).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","frames":25}"#));
         assert_eq!((bits(&got), label), (bits(&rollout), 1));
 
@@ -492,7 +493,7 @@ mod tests {
     fn the_end_effector_of_the_last_frame_is_the_classifiers_origin() {
         let mut models = models();
         let c = &mut models.classifier;
-        c.input = crate::ClassifierInput::EndEffector;
+        c.backbone.input = crate::InputFrame::EndEffector;
         c.head.hidden1.matrix.weight =
             core::array::from_fn(|i| core::array::from_fn(|o| ((i + o) % 5) as f32 * 0.1 - 0.2));
         c.head.hidden2.matrix.weight =
@@ -511,7 +512,8 @@ mod tests {
         reply(&mut session, &with_ee);
         let window = session.stream().window().unwrap_or(window);
         let class = models.classifier.classify(&window, Some(ee), &mut scratch).unwrap();
-        let world = ClassifierWeights { input: crate::ClassifierInput::World, ..(*models.classifier).clone() };
+        let mut world = (*models.classifier).clone();
+        world.backbone.input = crate::InputFrame::World;
         assert_ne!(class.logits, world.classify(&window, None, &mut scratch).unwrap().logits, "the origin counts");
         let (label, [l0, l1]) = (class.intention.label(), class.logits);
         let expected = format!("{{\"intention\":{label},\"logits\":[{l0:?},{l1:?}]}}\n");
@@ -521,12 +523,38 @@ mod tests {
         assert!(reply(&mut session, r#"{"cmd":"classify"}"#).starts_with(r#"{"error":"no_end_effector","#));
     }
 
+    /// A predictor of the end effector's frame predicts from the point the last frame sent, and
+    /// refuses a command given without one.
+    #[test]
+    fn the_end_effector_of_the_last_frame_is_the_predictors_origin() {
+        let mut models = models();
+        models.predictor.backbone.input = crate::InputFrame::EndEffector;
+        let mut session = ready(&models);
+        let given = r#"{"cmd":"predict","intention":1,"frames":25}"#;
+        assert!(reply(&mut session, given).starts_with(r#"{"error":"no_end_effector","#));
+        let ee = [0.5f32, -1.25, 1.0];
+        reply(&mut session, &frame_line(33 * 50, &frame(50)).replace('}', r#","ee":[0.5,-1.25,1]}"#));
+        let window = session.stream().window().unwrap();
+        let mut scratch = Box::new(RolloutScratch::new());
+        let expected = models.predictor.rollout(&window, Intention::NonCollaborative, Some(ee), &mut scratch).unwrap();
+        let mut world = (*models.predictor).clone();
+        world.backbone.input = crate::InputFrame::World;
+        assert_ne!(expected, world.rollout(&window, Intention::NonCollaborative, None, &mut scratch).unwrap());
+        let request = Request::Query(Query::Predict {
+            intention: Some(Intention::NonCollaborative),
+            rollout: true,
+            format: ReplyFormat::default(),
+        });
+        assert!(matches!(session.execute(request), Ok(Response::Prediction { frames, .. }) if frames == &expected[..]));
+    }
+
     #[test]
     fn execute_returns_the_prediction_itself() {
         let models = models();
         let mut session = ready(&models);
         let window = session.stream().window().unwrap();
-        let expected = models.predictor.rollout(&window, Intention::Collaborative, &mut RolloutScratch::new());
+        let expected =
+            models.predictor.rollout(&window, Intention::Collaborative, None, &mut RolloutScratch::new()).unwrap();
         let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1, millimetres: true };
         let request =
             Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true, format });

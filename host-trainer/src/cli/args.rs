@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
-use intentmotion_core::{ClassifierInput, Horizon, PredictorWeights};
+use intentmotion_core::{Horizon, InputFrame, PredictorWeights};
 use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
@@ -142,12 +142,13 @@ pub struct RecipeArgs {
     /// validated on 8, README; 0, the trained bias, for `paper` and `simlpe`).
     #[arg(long, value_name = "LOGIT")]
     pub intention_offset: Option<f32>,
-    /// Classifier only: the frame it sees each window in: `world` (the tracker's, the paper's) or
+    /// The frame the model sees each window in: `world` (the tracker's, the paper's) or
     /// `end-effector` (every joint minus the end effector at the window's last frame; the robot
-    /// then sends its end effector with the frames). Default: the recipe's (`end-effector` for
-    /// `intentmotion`, chosen by cross-validation, README; `world` for `paper` and `simlpe`).
+    /// then sends its end effector with the frames). Default: the recipe's (`intentmotion`:
+    /// `end-effector` for the classifier, `world` for the predictor, each chosen by
+    /// cross-validation, README; `world` for `paper` and `simlpe`).
     #[arg(long, value_enum)]
-    pub classifier_input: Option<InputFrame>,
+    pub input_frame: Option<FrameArg>,
     /// Iterations.
     #[arg(long, default_value_t = 5000)]
     pub iters: usize,
@@ -249,13 +250,15 @@ impl Recipe {
         }
     }
 
-    /// The frame the recipe's classifier sees its windows in: the end effector's for
-    /// `intentmotion` (cross-validated macro-F1 rose on both tracks, README), the world for the
-    /// paper's recipes.
-    pub const fn classifier_input(self) -> ClassifierInput {
-        match self {
-            Self::IntentMotion => ClassifierInput::EndEffector,
-            Self::Paper | Self::Simlpe => ClassifierInput::World,
+    /// The frame the recipe's models see their windows in: the end effector's for the
+    /// `intentmotion` classifier (cross-validated macro-F1 rose on both tracks, README), the world
+    /// for its predictor (seen from the end effector it was exactly invariant to a shift of the
+    /// scene but worse on the recorded one, CV fold 8: receiver +3 % / +15 % body / hand, giver
+    /// +7 % / +18 %, README) and for the paper's recipes.
+    pub const fn input(self, classifier: bool) -> InputFrame {
+        match (self, classifier) {
+            (Self::IntentMotion, true) => InputFrame::EndEffector,
+            _ => InputFrame::World,
         }
     }
 
@@ -281,9 +284,9 @@ pub enum LossTerm {
     C,
 }
 
-/// `--classifier-input`.
+/// `--input-frame`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum InputFrame {
+pub enum FrameArg {
     World,
     EndEffector,
 }
@@ -317,9 +320,9 @@ pub fn parse_point(s: &str) -> Result<[f32; 3], String> {
     values.try_into().map_err(|_| format!("expected X,Y,Z (3 numbers, metres), not {s:?}"))
 }
 
-/// A classifier's `error` on a window, naming its weight `file` and the flag that gives the end
+/// A model's `error` on a window, naming its weight `file` and the flag that gives the end
 /// effector.
-pub fn classify_error(file: &std::path::Path, error: intentmotion_core::ClassifyError) -> String {
+pub fn end_effector_error(file: &std::path::Path, error: intentmotion_core::EndEffectorError) -> String {
     format!("{}: {error} (--end-effector X,Y,Z)", file.display())
 }
 
@@ -375,10 +378,10 @@ impl RecipeArgs {
                 ClassWeights::None => ClassWeighting::None,
                 ClassWeights::Balanced => ClassWeighting::Balanced,
             },
-            classifier_input: match self.classifier_input {
-                None => self.recipe.classifier_input(),
-                Some(InputFrame::World) => ClassifierInput::World,
-                Some(InputFrame::EndEffector) => ClassifierInput::EndEffector,
+            input: match self.input_frame {
+                None => self.recipe.input(self.classifier),
+                Some(FrameArg::World) => InputFrame::World,
+                Some(FrameArg::EndEffector) => InputFrame::EndEffector,
             },
             threads: self.threads,
             horizon: self.horizon.unwrap_or(Horizon::Rollout),
@@ -483,10 +486,12 @@ mod tests {
         let asked = recipe(&["--classifier", "--reverse", "0.25", "--intention-offset", "1"]);
         assert_eq!((asked.config().reverse_p, asked.intention_offset()), (0.25, 1.0));
         // the default recipe's classifier sees its windows from the end effector, the paper's in the world frame
-        assert_eq!(recipe(&["--classifier"]).config().classifier_input, ClassifierInput::EndEffector);
-        assert_eq!(recipe(&["--classifier", "--recipe", "paper"]).config().classifier_input, ClassifierInput::World);
-        let world = recipe(&["--classifier", "--classifier-input", "world"]);
-        assert_eq!(world.config().classifier_input, ClassifierInput::World);
+        assert_eq!(recipe(&["--classifier"]).config().input, InputFrame::EndEffector);
+        assert_eq!(recipe(&["--classifier", "--recipe", "paper"]).config().input, InputFrame::World);
+        assert_eq!(recipe(&[]).config().input, InputFrame::World);
+        let world = recipe(&["--classifier", "--input-frame", "world"]);
+        assert_eq!(world.config().input, InputFrame::World);
+        assert_eq!(recipe(&["--input-frame", "end-effector"]).config().input, InputFrame::EndEffector);
     }
 
     #[test]

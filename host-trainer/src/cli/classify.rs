@@ -7,7 +7,7 @@ use intentmotion_core::{RolloutScratch, Scratch};
 use intentmotion_trainer::model_file::{load_classifier, load_predictor, load_window};
 
 use super::CliResult;
-use super::args::classify_error;
+use super::args::end_effector_error;
 use super::output::join;
 
 /// The arguments of `classify`.
@@ -34,15 +34,15 @@ pub fn run(args: &Args) -> CliResult {
     let window = load_window(&args.window)?;
     let class = classifier
         .classify(&window, args.end_effector, &mut Box::new(Scratch::new()))
-        .map_err(|e| classify_error(&args.weights, e))?;
+        .map_err(|e| end_effector_error(&args.weights, e))?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "logits,{}", join(&class.logits))?;
     writeln!(out, "class,{}", class.intention.label())?;
     if let Some(path) = &args.rollout {
         let predictor = load_predictor(path)?;
-        let labelled = classifier
-            .rollout_with(&predictor, &window, args.end_effector, &mut Box::new(RolloutScratch::new()))
-            .map_err(|e| classify_error(&args.weights, e))?;
+        predictor.backbone.origin(args.end_effector).map_err(|e| end_effector_error(path, e))?;
+        let labelled =
+            classifier.rollout_with(&predictor, &window, args.end_effector, &mut Box::new(RolloutScratch::new()))?;
         let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
         writeln!(out, "step_classes,{}", steps.join(","))?;
         writeln!(out, "mode_of_3,{}", labelled.intention.label())?;

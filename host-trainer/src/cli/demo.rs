@@ -85,7 +85,8 @@ pub fn run(args: &Args) -> CliResult {
     let first = test.trials.first().ok_or("no test trial")?;
     let window =
         Window::from_flat(first.frames.get(..FRAMES_IN).ok_or("test trial shorter than 50 frames")?.as_flattened())?;
-    let next = exported.forward(&window, Intention::Collaborative, &mut Box::new(Scratch::new()));
+    let ee = first.end_effector.get(FRAMES_IN - 1).copied();
+    let next = exported.forward(&window, Intention::Collaborative, ee, &mut Box::new(Scratch::new()))?;
     let hand = intentmotion_core::RIGHT_WRIST;
     println!("{table}");
     println!(

@@ -10,7 +10,7 @@ use intentmotion_core::{ClassifierWeights, Frame, Intention, RolloutScratch, Scr
 use intentmotion_trainer::model_file::{load_classifier, load_predictor, load_window};
 
 use super::CliResult;
-use super::args::classify_error;
+use super::args::end_effector_error;
 use super::output::join;
 
 /// The arguments of `predict`.
@@ -29,9 +29,9 @@ pub struct Args {
     /// Let this intention classifier choose the intention (with --frames 25: at each of the 3 rollout steps).
     #[arg(long, conflicts_with = "intention")]
     classifier: Option<PathBuf>,
-    /// The robot's end effector at the window's last frame, metres: needed by a classifier that sees
-    /// the window from it (its note says "input end-effector").
-    #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point, requires = "classifier")]
+    /// The robot's end effector at the window's last frame, metres: needed by a predictor or a
+    /// classifier that sees the window from it (its note says "input end-effector").
+    #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point)]
     end_effector: Option<[f32; 3]>,
     /// 10 (one forward) or 25 (one forward of a one-shot predictor, else a 3-step autoregressive rollout).
     #[arg(long, default_value_t = 10, value_parser = parse_frames)]
@@ -93,19 +93,23 @@ pub fn run(args: &Args) -> CliResult {
     let source = IntentionSource::of(args, predictor.conditioned)?;
     let window = load_window(&args.window)?;
     let rollout = args.frames == 25;
-    let file = args.classifier.as_deref().unwrap_or(&args.weights);
+    let ee = args.end_effector;
+    // A model that sees the window from the end effector needs --end-effector: checked here, where
+    // the error can name its file.
+    predictor.backbone.origin(ee).map_err(|e| end_effector_error(&args.weights, e))?;
+    if let (IntentionSource::Classifier(classifier), Some(path)) = (&source, &args.classifier) {
+        classifier.backbone.origin(ee).map_err(|e| end_effector_error(path, e))?;
+    }
     let rows: Vec<Frame> = match (source, rollout) {
         (IntentionSource::Given(intention), true) => {
-            predictor.rollout(&window, intention, &mut Box::new(RolloutScratch::new())).to_vec()
+            predictor.rollout(&window, intention, ee, &mut Box::new(RolloutScratch::new()))?.to_vec()
         }
         (IntentionSource::Given(intention), false) => {
-            predictor.forward(&window, intention, &mut Box::new(Scratch::new())).to_vec()
+            predictor.forward(&window, intention, ee, &mut Box::new(Scratch::new()))?.to_vec()
         }
         (IntentionSource::Classifier(classifier), true) => {
             let scratch = &mut Box::new(RolloutScratch::new());
-            let labelled = classifier
-                .rollout_with(&predictor, &window, args.end_effector, scratch)
-                .map_err(|e| classify_error(file, e))?;
+            let labelled = classifier.rollout_with(&predictor, &window, ee, scratch)?;
             let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
             let mode = labelled.intention.label();
             eprintln!("intention chosen by the classifier at the 3 steps: {}; mode of 3: {mode}", steps.join(","));
@@ -113,12 +117,9 @@ pub fn run(args: &Args) -> CliResult {
         }
         (IntentionSource::Classifier(classifier), false) => {
             let mut scratch = Box::new(Scratch::new());
-            let intention = classifier
-                .classify(&window, args.end_effector, &mut scratch)
-                .map_err(|e| classify_error(file, e))?
-                .intention;
+            let intention = classifier.classify(&window, ee, &mut scratch)?.intention;
             eprintln!("intention chosen by the classifier: {}", intention.label());
-            predictor.forward(&window, intention, &mut scratch).to_vec()
+            predictor.forward(&window, intention, ee, &mut scratch)?.to_vec()
         }
     };
     let mut out = std::io::stdout().lock();
