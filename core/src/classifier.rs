@@ -9,8 +9,9 @@
 //! Over a rollout (3 steps of 10 frames) the reported intention is the mode of the 3 step labels.
 //!
 //! A classifier of [`InputFrame::EndEffector`](crate::InputFrame) sees the window from the
-//! robot's end effector at its last frame: the backbone subtracts that point from every joint (on the DCT's DC row,
-//! see [`crate::backbone`]); the steps of a rollout are seen from the same point.
+//! robot's end effector at its last frame: the backbone subtracts that point from every joint
+//! (on the DCT's DC row, see [`crate::backbone`]); the steps of a rollout are seen from the same
+//! point.
 
 use crate::backbone::Scratch;
 use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS};

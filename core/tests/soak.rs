@@ -365,7 +365,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                     counts.not_ready += 1;
                     expect_reply(&Err(ProtocolError::Stream(error)))
                 }
-                Ok(window) => 'expect: {
+                Ok(window) => {
                     counts.predictions += 1;
                     let s = &mut *scratch;
                     let classified = classifier.classify(&window, reference_ee, &mut forward);
@@ -386,19 +386,20 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                             }
                             Ok(i)
                         });
-                        let chosen = match predicted {
-                            Ok(i) => i,
+                        match predicted {
+                            Ok(chosen) => {
+                                let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
+                                expect_reply(&Ok(Response::Prediction {
+                                    frames: &frames[..len],
+                                    intention: chosen,
+                                    format: ReplyFormat::FULL,
+                                }))
+                            }
                             Err(error) => {
                                 counts.no_ee_commands += 1;
-                                break 'expect expect_reply(&Err(ProtocolError::EndEffector(error)));
+                                expect_reply(&Err(ProtocolError::EndEffector(error)))
                             }
-                        };
-                        let len = if rollout { ROLLOUT_FRAMES } else { FRAMES_OUT };
-                        expect_reply(&Ok(Response::Prediction {
-                            frames: &frames[..len],
-                            intention: chosen,
-                            format: ReplyFormat::FULL,
-                        }))
+                        }
                     }
                 }
             };
