@@ -11,8 +11,8 @@
 //! | `v`   | mean L2 of the frame-to-frame velocity error over batch, `H − 1` velocities, joints (siMLPe) |
 //! | `rer` | `re` of the hand joint only |
 //! | `vr`  | `v` of the hand joint only |
-//! | `c`   | `0.05·L_r + 0.95·L_b` over collaborative samples only: `L_r` = L2 from the last predicted hand to the end effector; `L_b` = mean over frames of `|mean_j ‖hand − j‖ (predicted) − mean_j ‖hand − j‖ (true)|`, j over the 8 other joints |
-//! | `ce`  | cross-entropy of the classifier's logits, optionally class-weighted (PyTorch `CrossEntropyLoss(weight)`: `Σ w_y·nll / Σ w_y`) |
+//! | `c`   | `0.05·L_r + 0.95·L_b` over collaborative samples only: `L_r` = L2 from the last predicted hand to the end effector (with a reach gate, only where the true last hand is that near it); `L_b` = mean over frames of `|mean_j ‖hand − j‖ (predicted) − mean_j ‖hand − j‖ (true)|`, j over the 8 other joints |
+//! | `ce`  | cross-entropy of the classifier's logits against the window's label (or its share of label-1 frames), optionally class-weighted (PyTorch `CrossEntropyLoss(weight)`: `Σ w_y·nll / Σ w_y`) |
 //!
 //! The total is the plain sum of the enabled terms (every weight 1, as in the paper).
 //!
@@ -45,21 +45,31 @@ pub struct LossConfig {
     pub c: bool,
     /// The hand joint (9-joint order; 6 = right wrist, the authors' code uses 5).
     pub hand: usize,
+    /// `L_r` only for the samples whose *true* last hand is within this distance (metres) of the
+    /// end effector: the pull to the end effector where the person reaches it, not while they are
+    /// still metres away. `None`: every collaborative sample (the paper's).
+    pub reach_gate: Option<f32>,
 }
 
 impl LossConfig {
     /// siMLPe's recipe: `L_re + L_v`.
-    pub const SIMLPE: Self = Self { re: true, v: true, rer: false, vr: false, c: false, hand: RIGHT_WRIST };
+    pub const SIMLPE: Self =
+        Self { re: true, v: true, rer: false, vr: false, c: false, hand: RIGHT_WRIST, reach_gate: None };
     /// IntentMotion's recipe: every term.
-    pub const FULL: Self = Self { re: true, v: true, rer: true, vr: true, c: true, hand: RIGHT_WRIST };
+    pub const FULL: Self =
+        Self { re: true, v: true, rer: true, vr: true, c: true, hand: RIGHT_WRIST, reach_gate: None };
 }
 
-/// `re+v+rer+vr+c, hand 6`: the terms on, as the weight file's note and reports name them.
+/// `re+v+rer+vr+c, hand 6[, reach gate 0.3 m]`: the terms on, as the weight file's note and reports name them.
 impl std::fmt::Display for LossConfig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let terms = [(self.re, "re"), (self.v, "v"), (self.rer, "rer"), (self.vr, "vr"), (self.c, "c")];
         let on: Vec<&str> = terms.iter().filter(|(on, _)| *on).map(|&(_, name)| name).collect();
-        write!(f, "{}, hand {}", if on.is_empty() { "none".to_string() } else { on.join("+") }, self.hand)
+        write!(f, "{}, hand {}", if on.is_empty() { "none".to_string() } else { on.join("+") }, self.hand)?;
+        match self.reach_gate {
+            Some(gate) if self.c => write!(f, ", reach gate {gate} m"),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -85,6 +95,9 @@ pub struct Targets {
     pub collaborative: Tensor,
     /// `[B]` u32 intention labels.
     pub labels: Tensor,
+    /// `[B]` f32 cross-entropy target `p(non-collaborative)`: the label itself (0 or 1), or a
+    /// soft target in between.
+    pub non_collaborative: Tensor,
     /// `[B]` f32 per-sample cross-entropy weights (`w_y`).
     pub ce_weights: Tensor,
     /// The whole batch's normalisers.
@@ -136,17 +149,22 @@ pub fn motion_terms(cfg: &LossConfig, pred: &Tensor, t: &Targets) -> Result<Term
         terms.push(("rer", batch_mean(&distance(&hand(&pred)?, &hand(&truth)?)?, &t.norm)?));
     }
     if cfg.c {
-        terms.push(("c", collaboration(cfg.hand, &pred, &truth, t)?));
+        terms.push(("c", collaboration(cfg.hand, cfg.reach_gate, &pred, &truth, t)?));
     }
     Ok(terms)
 }
 
 /// `L_c` for `pred`, `truth` `[B, H, 9, 3]`.
-fn collaboration(hand: usize, pred: &Tensor, truth: &Tensor, t: &Targets) -> Result<Tensor> {
+fn collaboration(hand: usize, gate_m: Option<f32>, pred: &Tensor, truth: &Tensor, t: &Targets) -> Result<Tensor> {
     let (b, frames) = (pred.dim(0)?, pred.dim(1)?);
     // L_r: last predicted hand (frame H − 1) [B, 3] to the end effector [B, 3] → [B]
     let last_hand = pred.narrow(1, frames.saturating_sub(1), 1)?.narrow(2, hand, 1)?.reshape((b, 3))?;
-    let reach = distance(&last_hand, &t.end_effector)?;
+    let mut reach = distance(&last_hand, &t.end_effector)?;
+    if let Some(gate) = gate_m {
+        let true_hand = truth.narrow(1, frames.saturating_sub(1), 1)?.narrow(2, hand, 1)?.reshape((b, 3))?;
+        let near = distance(&true_hand, &t.end_effector)?.le(f64::from(gate))?.to_dtype(pred.dtype())?; // [B]
+        reach = (reach * near)?;
+    }
     // L_b: mean distance hand → other joints per frame [B, H], predicted vs true
     let spread = |x: &Tensor| -> Result<Tensor> {
         let h = x.narrow(2, hand, 1)?; // [B, H, 1, 3]
@@ -159,13 +177,17 @@ fn collaboration(hand: usize, pred: &Tensor, truth: &Tensor, t: &Targets) -> Res
     masked.affine(1.0 / t.norm.collaborative.max(1) as f64, 0.0)
 }
 
-/// The classifier's cross-entropy: `logits` `[B, 2]`, labels and weights from `t`.
+/// The classifier's cross-entropy: `logits` `[B, 2]` against the target distribution
+/// `[1 − q, q]` with `q = t.non_collaborative`, weighted by `t.ce_weights`. For a 0/1 target this
+/// is exactly PyTorch's `CrossEntropyLoss(weight)` (the other class's term is `0 · log p = 0`).
 ///
 /// # Errors
 /// Shape errors.
 pub fn cross_entropy(logits: &Tensor, t: &Targets) -> Result<Tensor> {
     let log_p = logits.broadcast_sub(&logits.log_sum_exp(D::Minus1)?.unsqueeze(1)?)?; // [B, 2]
-    let nll = log_p.gather(&t.labels.unsqueeze(1)?, 1)?.squeeze(1)?.neg()?; // [B]
+    let q = t.non_collaborative.unsqueeze(1)?; // [B, 1]
+    let target = Tensor::cat(&[&q.affine(-1.0, 1.0)?, &q], 1)?; // [B, 2]
+    let nll = (log_p * target)?.sum(1)?.neg()?; // [B]
     let weighted = (nll * &t.ce_weights)?.sum_all()?;
     weighted.affine(if t.norm.ce_weight > 0.0 { 1.0 / t.norm.ce_weight } else { 0.0 }, 0.0)
 }

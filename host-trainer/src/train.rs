@@ -50,6 +50,18 @@ pub enum ClassWeighting {
     Balanced,
 }
 
+/// What the classifier's cross-entropy is trained to give for a window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClassTarget {
+    /// The window's label, the mode of its first 10 target frames (the paper's, one-hot).
+    Mode,
+    /// The window's share of label-1 frames among them ([`crate::data::windows::window_share`])
+    /// as a soft target: `p(non-collaborative)` is pulled to how far the release lies inside the
+    /// 10 frames, so windows near it teach its timing and not only its side. The label (the
+    /// mode) is still the verdict: share > 0.5.
+    Share,
+}
+
 /// A training run's settings; [`TrainConfig::default`] is the paper's recipe.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrainConfig {
@@ -78,6 +90,8 @@ pub struct TrainConfig {
     pub end_effector: EndEffectorFrame,
     /// Classifier only: cross-entropy class weights.
     pub class_weighting: ClassWeighting,
+    /// Classifier only: the cross-entropy's target.
+    pub class_target: ClassTarget,
     /// The frame the model sees its windows in (the world, or the end effector at each window's
     /// last input frame).
     pub input: InputFrame,
@@ -106,7 +120,10 @@ impl TrainConfig {
             InputFrame::EndEffector => "end-effector",
         };
         let head = if classifier {
-            format!("losses {} + cross-entropy (class weights {:?}); input {input}", self.losses, self.class_weighting)
+            format!(
+                "losses {} + cross-entropy (class weights {:?}, target {:?}); input {input}",
+                self.losses, self.class_weighting, self.class_target
+            )
         } else {
             let ee = match self.end_effector {
                 EndEffectorFrame::LastTarget => "last target",
@@ -150,6 +167,7 @@ impl Default for TrainConfig {
             losses: LossConfig::FULL,
             end_effector: EndEffectorFrame::LastTarget,
             class_weighting: ClassWeighting::None,
+            class_target: ClassTarget::Mode,
             input: InputFrame::World,
             threads: 2,
             horizon: Horizon::Rollout,
@@ -575,6 +593,8 @@ struct HostBatch {
     target_frames: usize,
     end_effector: Vec<f32>,
     labels: Vec<u32>,
+    /// The cross-entropy's target `p(non-collaborative)` per window (see [`ClassTarget`]).
+    non_collaborative: Vec<f32>,
 }
 
 /// The batch of windows `indices`, each reversed where `reversed` says, moved by its `moves`
@@ -586,9 +606,9 @@ fn host_batch(
     indices: &[usize],
     reversed: &[bool],
     moves: &[FloorMove],
-    ee: EndEffectorFrame,
-    relative: bool,
+    cfg: &TrainConfig,
 ) -> HostBatch {
+    let relative = cfg.input == InputFrame::EndEffector;
     let (n, target_frames) = (indices.len(), windows.spec().target);
     let mut b = HostBatch {
         inputs: Vec::with_capacity(n * FRAMES_IN * FEATURES),
@@ -596,8 +616,9 @@ fn host_batch(
         target_frames,
         end_effector: Vec::with_capacity(n * 3),
         labels: Vec::with_capacity(n),
+        non_collaborative: Vec::with_capacity(n),
     };
-    let effectors = match ee {
+    let effectors = match cfg.end_effector {
         EndEffectorFrame::LastTarget => windows.end_effectors(),
         EndEffectorFrame::LastInput => windows.input_end_effectors(),
     };
@@ -626,7 +647,12 @@ fn host_batch(
             frames.iter().enumerate().for_each(|(k, f)| push(k, f));
         }
         b.end_effector.extend(effector.iter().zip(&origin).map(|(v, o)| v - o));
-        b.labels.push(u32::from(windows.intentions()[i]));
+        let label = windows.intentions()[i];
+        b.labels.push(u32::from(label));
+        b.non_collaborative.push(match cfg.class_target {
+            ClassTarget::Mode => f32::from(label),
+            ClassTarget::Share => windows.intention_shares()[i],
+        });
     }
     b
 }
@@ -657,6 +683,7 @@ fn targets(
         end_effector: Tensor::from_slice(&b.end_effector, (n, 3), dev)?,
         collaborative: Tensor::from_vec(collaborative, n, dev)?,
         labels: Tensor::from_slice(&b.labels, n, dev)?,
+        non_collaborative: Tensor::from_slice(&b.non_collaborative, n, dev)?,
         ce_weights: Tensor::from_vec(ce, n, dev)?,
         norm,
     })
@@ -668,8 +695,7 @@ type ShardResult = (Vec<(&'static str, f32)>, Vec<Option<Vec<f32>>>);
 /// Forward and backward pass of one shard of a batch.
 fn shard_step(net: &Net, cfg: &TrainConfig, windows: &Windows, shard: Shard<'_>) -> candle_core::Result<ShardResult> {
     let dev = Device::Cpu;
-    let relative = cfg.input == InputFrame::EndEffector;
-    let host = host_batch(windows, shard.indices, shard.reversed, shard.moves, cfg.end_effector, relative);
+    let host = host_batch(windows, shard.indices, shard.reversed, shard.moves, cfg);
     let inputs = Tensor::from_slice(&host.inputs, (shard.indices.len(), FRAMES_IN, FEATURES), &dev)?;
     let terms = net.terms(&cfg.losses, &inputs, &targets(&host, shard.weights, shard.norm, &dev)?)?;
     let values = terms.iter().map(|(n, t)| Ok((*n, t.to_scalar::<f32>()?))).collect::<candle_core::Result<Vec<_>>>()?;
@@ -955,6 +981,13 @@ mod tests {
     use super::*;
     use crate::data::synthetic::{SyntheticConfig, generate};
 
+    /// A configuration whose `L_c` end effector is `ee`, seen in the world frame or, if
+    /// `relative`, from the end effector.
+    fn seen(ee: EndEffectorFrame, relative: bool) -> TrainConfig {
+        let input = if relative { InputFrame::EndEffector } else { InputFrame::World };
+        TrainConfig { end_effector: ee, input, ..TrainConfig::default() }
+    }
+
     /// Without origins a batch is its windows as they are, bit for bit; with them (a classifier of
     /// the end effector's frame) every joint and the end effector are seen from the window's own
     /// end effector at its last input frame.
@@ -964,20 +997,20 @@ mod tests {
         let windows = crate::data::windows(&trials, WindowSpec::TRAIN);
         let (indices, reversed) = ([0usize, 7], [false, false]);
         let ee = EndEffectorFrame::LastInput;
-        let world = host_batch(&windows, &indices, &reversed, &[], ee, false);
+        let world = host_batch(&windows, &indices, &reversed, &[], &seen(ee, false));
         let origins = windows.input_end_effectors();
-        let seen = host_batch(&windows, &indices, &reversed, &[], ee, true);
+        let relative = host_batch(&windows, &indices, &reversed, &[], &seen(ee, true));
         let input: Vec<f32> =
             indices.iter().flat_map(|&i| windows.frames(i)[..FRAMES_IN].as_flattened().to_vec()).collect();
         assert_eq!(world.inputs, input);
         for (k, &i) in indices.iter().enumerate() {
             let origin = origins[i];
-            let frames = &seen.inputs[k * FRAMES_IN * FEATURES..(k + 1) * FRAMES_IN * FEATURES];
+            let frames = &relative.inputs[k * FRAMES_IN * FEATURES..(k + 1) * FRAMES_IN * FEATURES];
             for (n, (&v, &w)) in frames.iter().zip(&world.inputs[k * FRAMES_IN * FEATURES..]).enumerate() {
                 assert_eq!(v, w - origin[n % 3]);
             }
             // The window's own end effector, seen from itself, is the origin.
-            assert_eq!(&seen.end_effector[3 * k..3 * k + 3], &[0.0; 3]);
+            assert_eq!(&relative.end_effector[3 * k..3 * k + 3], &[0.0; 3]);
         }
     }
 
@@ -993,11 +1026,11 @@ mod tests {
         let (forward, backward) = (windows.input_end_effectors(), windows.reversed_input_end_effectors());
         let i = (0..windows.len()).find(|&i| forward[i] != backward[i]).expect("an end effector that moves");
         let ee = EndEffectorFrame::LastInput;
-        let world = host_batch(&windows, &[i], &[true], &[], ee, false);
-        let seen = host_batch(&windows, &[i], &[true], &[], ee, true);
+        let world = host_batch(&windows, &[i], &[true], &[], &seen(ee, false));
+        let relative = host_batch(&windows, &[i], &[true], &[], &seen(ee, true));
         let origin = trials[0].end_effector[windows.starts()[i] + WindowSpec::TRAIN.span() - FRAMES_IN];
         assert_eq!(backward[i], origin);
-        for (n, (&v, &w)) in seen.inputs.iter().zip(&world.inputs).enumerate() {
+        for (n, (&v, &w)) in relative.inputs.iter().zip(&world.inputs).enumerate() {
             assert_eq!(v, w - origin[n % 3]);
         }
     }
@@ -1009,12 +1042,39 @@ mod tests {
         let trials = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() }).trials;
         let windows = crate::data::windows(&trials, WindowSpec::TRAIN);
         let m = FloorMove::new(25.0, [0.4, -0.3]);
-        let b = host_batch(&windows, &[5], &[false], &[m], EndEffectorFrame::LastTarget, false);
+        let b = host_batch(&windows, &[5], &[false], &[m], &seen(EndEffectorFrame::LastTarget, false));
         let mut frames = windows.frames(5).to_vec();
         let mut effector = windows.end_effectors()[5];
         m.apply(&mut frames, &mut effector);
         assert_eq!(b.inputs, frames[..FRAMES_IN].as_flattened());
         assert_eq!(b.targets, frames[FRAMES_IN..].as_flattened());
         assert_eq!(b.end_effector, effector);
+    }
+
+    /// The cross-entropy's target is each window's label, or with [`ClassTarget::Share`] its share
+    /// of label-1 frames, and the label stays the mode either way.
+    #[test]
+    fn the_class_target_is_the_label_or_the_share() {
+        let trials = generate(SyntheticConfig { trials: 4, ..SyntheticConfig::default() }).trials;
+        let mut trial = trials.into_iter().find(|t| t.intention.contains(&1)).expect("a non-collaborative trial");
+        trial.intention.iter_mut().enumerate().for_each(|(t, l)| *l = u8::from(t >= 70)); // the release at frame 70
+        let windows = crate::data::windows(&[trial], WindowSpec::TRAIN);
+        let indices: Vec<usize> = (10..25).collect();
+        let base = seen(EndEffectorFrame::LastTarget, false);
+        let mode = host_batch(&windows, &indices, &[false; 15], &[], &base);
+        let share = host_batch(
+            &windows,
+            &indices,
+            &[false; 15],
+            &[],
+            &TrainConfig { class_target: ClassTarget::Share, ..base },
+        );
+        let labels: Vec<u32> = indices.iter().map(|&i| u32::from(windows.intentions()[i])).collect();
+        assert_eq!((&mode.labels, &share.labels), (&labels, &labels));
+        assert_eq!(mode.non_collaborative, labels.iter().map(|&l| l as f32).collect::<Vec<_>>());
+        // window s holds target frames s + 50 .. s + 60, of which min(max(s − 10, 0), 10) are ≥ 70
+        let shares: Vec<f32> = indices.iter().map(|&s| (s.saturating_sub(10).min(10)) as f32 / 10.0).collect();
+        assert_eq!(share.non_collaborative, shares);
+        assert!(shares.iter().any(|&q| q > 0.0 && q < 1.0));
     }
 }

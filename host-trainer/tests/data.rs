@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use intentmotion_core::dims::{FEATURES, RIGHT_WRIST};
 use intentmotion_trainer::data::csv::header;
-use intentmotion_trainer::data::windows::window_label;
+use intentmotion_trainer::data::windows::{window_label, window_share};
 use intentmotion_trainer::data::{
     DataError, Dataset, SyntheticConfig, Trial, WindowSpec, generate, read_csv_dir, read_iri_dir, read_trial_csv,
     windows, write_csv_dir, write_trial_csv,
@@ -379,6 +379,11 @@ fn window_label_rule_and_short_trials() {
     let labels: Vec<u8> = w.intentions().to_vec();
     assert_eq!(&labels[..8], &[0, 0, 0, 0, 0, 0, 1, 1]);
     assert_eq!(w.class_counts(), [6, n - 60 + 1 - 6]);
+    // Shares: min(s, 10) / 10, and the label is 1 exactly where the share exceeds 0.5.
+    let shares: Vec<f32> = w.intention_shares()[..12].to_vec();
+    assert_eq!(shares, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.0]);
+    assert!(w.intention_shares().iter().zip(w.intentions()).all(|(&q, &l)| (q > 0.5) == (l == 1)));
+    assert_eq!((window_share(&[0, 1, 1, 1]), window_share(&[])), (0.75, 0.0));
     assert_eq!(w.end_effectors()[0], [59.0; 3]);
     assert_eq!(w.input_end_effectors()[1], [50.0; 3]);
     assert_eq!(w.target(2)[0][0], 52.0);

@@ -394,25 +394,76 @@ fn hopeless_training_stops_with_a_clear_error() {
 }
 
 /// Cross-entropy on hand-made logits, unweighted and class-weighted (PyTorch's
-/// `CrossEntropyLoss(weight)`: `Σ w_y·nll / Σ w_y`).
+/// `CrossEntropyLoss(weight)`: `Σ w_y·nll / Σ w_y`), against one-hot and soft targets.
 #[test]
 fn cross_entropy_matches_hand_computed_values() {
     use intentmotion_trainer::loss::{Normalisers, Targets, cross_entropy};
     let dev = Device::Cpu;
     let logits = Tensor::from_slice(&[2.0f32, 0.0, 0.0, 1.0], (2, 2), &dev).unwrap();
-    let targets = |w: [f32; 2]| Targets {
+    let targets = |w: [f32; 2], q: [f32; 2]| Targets {
         frames: Tensor::zeros((2, 10, FEATURES), candle_core::DType::F32, &dev).unwrap(),
         end_effector: Tensor::zeros((2, 3), candle_core::DType::F32, &dev).unwrap(),
         collaborative: Tensor::from_slice(&[1.0f32, 0.0], 2, &dev).unwrap(),
         labels: Tensor::from_slice(&[0u32, 1], 2, &dev).unwrap(),
+        non_collaborative: Tensor::from_slice(&q, 2, &dev).unwrap(),
         ce_weights: Tensor::from_slice(&w, 2, &dev).unwrap(),
         norm: Normalisers { samples: 2, collaborative: 1, ce_weight: f64::from(w[0] + w[1]) },
     };
+    // −log p of each sample's label (sample 0 is label 0 with logits (2, 0), sample 1 label 1
+    // with (0, 1)) and of the other class.
     let (nll0, nll1) = ((1.0 + (-2.0f64).exp()).ln(), (1.0 + (-1.0f64).exp()).ln());
-    for (w, want) in [([1.0, 1.0], (nll0 + nll1) / 2.0), ([1.0, 3.0], (nll0 + 3.0 * nll1) / 4.0)] {
-        let got = cross_entropy(&logits, &targets(w)).unwrap().to_scalar::<f32>().unwrap();
-        assert!((f64::from(got) - want).abs() < 1e-6, "weights {w:?}: {got} vs {want}");
+    let (other0, other1) = ((1.0 + 2.0f64.exp()).ln(), (1.0 + 1.0f64.exp()).ln());
+    // Soft targets q = p(non-collaborative): sample 0 at 0.3, sample 1 at 0.6.
+    let soft = |a: f64, b: f64| (a * (0.7 * nll0 + 0.3 * other0) + b * (0.4 * other1 + 0.6 * nll1)) / (a + b);
+    for (w, q, want) in [
+        ([1.0, 1.0], [0.0, 1.0], (nll0 + nll1) / 2.0),
+        ([1.0, 3.0], [0.0, 1.0], (nll0 + 3.0 * nll1) / 4.0),
+        ([1.0, 1.0], [0.3, 0.6], soft(1.0, 1.0)),
+        ([1.0, 3.0], [0.3, 0.6], soft(1.0, 3.0)),
+    ] {
+        let got = cross_entropy(&logits, &targets(w, q)).unwrap().to_scalar::<f32>().unwrap();
+        assert!((f64::from(got) - want).abs() < 1e-6, "weights {w:?}, targets {q:?}: {got} vs {want}");
     }
+}
+
+/// `L_c` with a reach gate: the reach term counts only for the samples whose true last hand is
+/// within the gate of the end effector. Sample 0's true hand ends at the end effector, sample 1's
+/// 2 m from it, so a 0.5 m gate removes exactly sample 1's `0.05 · L_r / 2`, and a 10 m gate
+/// nothing.
+#[test]
+fn a_reach_gate_drops_the_pull_of_hands_far_from_the_end_effector() {
+    use intentmotion_core::RIGHT_WRIST;
+    use intentmotion_trainer::loss::{Normalisers, Targets, motion_terms};
+    let dev = Device::Cpu;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (mut pred, mut truth) = (vec![0.0f32; 2 * 10 * FEATURES], vec![0.0f32; 2 * 10 * FEATURES]);
+    randomise(&mut pred, &mut rng, 0.0, 1.0);
+    randomise(&mut truth, &mut rng, 0.0, 1.0);
+    let hand = |sample: usize| (sample * 10 + 9) * FEATURES + 3 * RIGHT_WRIST; // last frame's hand
+    let ee = [0.2f32, -0.1, 1.0, 0.5, 0.5, 0.5];
+    truth[hand(0)..hand(0) + 3].copy_from_slice(&ee[..3]);
+    let far = [ee[3] + 2.0, ee[4], ee[5]];
+    truth[hand(1)..hand(1) + 3].copy_from_slice(&far);
+    let targets = Targets {
+        frames: Tensor::from_slice(&truth, (2, 10, FEATURES), &dev).unwrap(),
+        end_effector: Tensor::from_slice(&ee, (2, 3), &dev).unwrap(),
+        collaborative: Tensor::from_slice(&[1.0f32, 1.0], 2, &dev).unwrap(),
+        labels: Tensor::from_slice(&[0u32, 0], 2, &dev).unwrap(),
+        non_collaborative: Tensor::from_slice(&[0.0f32, 0.0], 2, &dev).unwrap(),
+        ce_weights: Tensor::from_slice(&[1.0f32, 1.0], 2, &dev).unwrap(),
+        norm: Normalisers { samples: 2, collaborative: 2, ce_weight: 2.0 },
+    };
+    let pred_t = Tensor::from_slice(&pred, (2, 10, FEATURES), &dev).unwrap();
+    let c = |gate: Option<f32>| {
+        let cfg =
+            LossConfig { re: false, v: false, rer: false, vr: false, c: true, hand: RIGHT_WRIST, reach_gate: gate };
+        let terms = motion_terms(&cfg, &pred_t, &targets).unwrap();
+        f64::from(terms[0].1.to_scalar::<f32>().unwrap())
+    };
+    let reach1 = (0..3).map(|k| f64::from(pred[hand(1) + k] - ee[3 + k]).powi(2)).sum::<f64>().sqrt();
+    assert!((c(Some(10.0)) - c(None)).abs() < 1e-6, "{} vs {}", c(Some(10.0)), c(None));
+    let want = c(None) - 0.05 * reach1 / 2.0;
+    assert!((c(Some(0.5)) - want).abs() < 1e-5, "gated {} vs {want}", c(Some(0.5)));
 }
 
 /// One-shot training: 50 + 25 windows and `[B, 25, 27]` targets through every loss term, a

@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 use intentmotion_core::{Horizon, InputFrame, PredictorWeights};
 use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::loss::LossConfig;
-use intentmotion_trainer::train::{ClassWeighting, EndEffectorFrame, TrainConfig};
+use intentmotion_trainer::train::{ClassTarget, ClassWeighting, EndEffectorFrame, TrainConfig};
 
 use super::output::note;
 
@@ -121,12 +121,17 @@ pub struct RecipeArgs {
     /// L_re + L_v, no warm-up).
     #[arg(long, value_enum, default_value_t = Recipe::IntentMotion)]
     pub recipe: Recipe,
-    /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c.
+    /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c; `none` (a
+    /// classifier only) trains on the cross-entropy alone.
     #[arg(long, value_delimiter = ',')]
     pub losses: Option<Vec<LossTerm>>,
     /// Override the recipe's intention embedding.
     #[arg(long)]
     pub embedding: Option<bool>,
+    /// L_c's reach term only where the true last hand is within this many metres of the end
+    /// effector (default: everywhere, the paper's).
+    #[arg(long, value_name = "METRES", value_parser = parse_gate)]
+    pub reach_gate: Option<f32>,
     /// Hand joint of L_rer / L_vr / L_c (9-joint order; the authors' code uses 5).
     #[arg(long, default_value_t = intentmotion_core::RIGHT_WRIST, value_parser = parse_joint)]
     pub hand: usize,
@@ -136,6 +141,11 @@ pub struct RecipeArgs {
     /// Classifier cross-entropy class weights.
     #[arg(long, value_enum, default_value_t = ClassWeights::None)]
     pub class_weights: ClassWeights,
+    /// Classifier only: the cross-entropy's target for a window: `mode` (its label, the mode of the
+    /// 10 frames after it: the paper's) or `share` (the share of those frames past the release, a
+    /// soft target that teaches the release's timing). Default: the recipe's.
+    #[arg(long, value_enum)]
+    pub class_target: Option<ClassTargetArg>,
     /// Classifier only: added to the non-collaborative logit's bias after training, so the verdict
     /// turns when p(non-collaborative) > 1 / (1 + e^offset) (0.38 for 0.5) instead of 0.5.
     /// Default: the recipe's (0.5 for `intentmotion`, chosen by cross-validation on folds 0–7,
@@ -250,6 +260,13 @@ impl Recipe {
         }
     }
 
+    /// The classifier's cross-entropy target: the paper's (the window's label) for every recipe.
+    /// The soft target (`--class-target share`) was measured on cross-validation and not kept: it
+    /// gained on one track and fold and lost on another (README).
+    pub const fn class_target(self) -> ClassTarget {
+        ClassTarget::Mode
+    }
+
     /// The frame the recipe's models see their windows in: the end effector's for the
     /// `intentmotion` classifier (cross-validated macro-F1 rose on both tracks, README), the world
     /// for its predictor (seen from the end effector it was exactly invariant to a shift of the
@@ -282,6 +299,8 @@ pub enum LossTerm {
     Rer,
     Vr,
     C,
+    /// No motion term: a classifier trained on its cross-entropy alone (a predictor refuses it).
+    None,
 }
 
 /// `--input-frame`.
@@ -298,6 +317,13 @@ pub enum EeFrame {
     Input,
 }
 
+/// `--class-target`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ClassTargetArg {
+    Mode,
+    Share,
+}
+
 /// `--class-weights`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ClassWeights {
@@ -310,6 +336,14 @@ pub fn parse_blocks(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if (1..=intentmotion_core::BLOCKS).contains(&n) => Ok(n),
         _ => Err(format!("blocks must be 1..={}, not {s:?}", intentmotion_core::BLOCKS)),
+    }
+}
+
+/// `--reach-gate`: a positive, finite distance in metres.
+pub fn parse_gate(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(m) if m.is_finite() && m > 0.0 => Ok(m),
+        _ => Err(format!("a reach gate is a positive distance in metres, not {s:?}")),
     }
 }
 
@@ -360,6 +394,7 @@ impl RecipeArgs {
             };
         }
         losses.hand = self.hand;
+        losses.reach_gate = self.reach_gate;
         TrainConfig {
             iters: self.iters,
             batch: self.batch,
@@ -377,6 +412,11 @@ impl RecipeArgs {
             class_weighting: match self.class_weights {
                 ClassWeights::None => ClassWeighting::None,
                 ClassWeights::Balanced => ClassWeighting::Balanced,
+            },
+            class_target: match self.class_target {
+                None => self.recipe.class_target(),
+                Some(ClassTargetArg::Mode) => ClassTarget::Mode,
+                Some(ClassTargetArg::Share) => ClassTarget::Share,
             },
             input: match self.input_frame {
                 None => self.recipe.input(self.classifier),
@@ -492,6 +532,12 @@ mod tests {
         let world = recipe(&["--classifier", "--input-frame", "world"]);
         assert_eq!(world.config().input, InputFrame::World);
         assert_eq!(recipe(&["--input-frame", "end-effector"]).config().input, InputFrame::EndEffector);
+        // the cross-entropy's target is the label unless asked; `--losses none` leaves the classifier its
+        // cross-entropy alone
+        assert_eq!(recipe(&["--classifier"]).config().class_target, ClassTarget::Mode);
+        assert_eq!(recipe(&["--classifier", "--class-target", "share"]).config().class_target, ClassTarget::Share);
+        let alone = recipe(&["--classifier", "--losses", "none"]).config().losses;
+        assert!(!(alone.re || alone.v || alone.rer || alone.vr || alone.c), "{alone}");
     }
 
     #[test]
@@ -513,8 +559,8 @@ mod tests {
         let classifier = recipe(&["--classifier", "--class-weights", "balanced"]);
         let note = classifier.note(&classifier.config(), "d");
         assert!(note.contains(
-            "train --classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced); \
-             input end-effector"
+            "train --classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced, \
+             target Mode); input end-effector"
         ));
         assert!(note.contains("reverse 0, seed 888"), "{note}");
         assert!(note.contains("; intention offset 0.5; init none"), "{note}");

@@ -5,7 +5,9 @@
 //! `min(10, target)` target frames, with a tie counting as 0** (collaborative). This is the rule
 //! of the `dhd-handover` reference baselines: for 50 + 10 windows it is the mode of the last 10
 //! frames, for 50 + 25 windows the mode of the first 10 target frames. A window with `target = 0`
-//! is labelled 0. Each window records the end effector at its last frame and at its last input
+//! is labelled 0. Its *share* is the fraction of those frames labelled 1 (the soft target of
+//! `--class-target share`: the labels are monotone, so it says how many of the 10 frames lie past
+//! the release). Each window records the end effector at its last frame and at its last input
 //! frame.
 //!
 //! [`Windows`] keeps one copy of the trials' frames, concatenated, and per window the offset of
@@ -81,6 +83,7 @@ pub struct Windows {
     input_end_effector: Vec<[f32; 3]>,
     reversed_input_end_effector: Vec<[f32; 3]>,
     intention: Vec<u8>,
+    share: Vec<f32>,
     trial: Vec<usize>,
     start: Vec<usize>,
     short_trials: usize,
@@ -115,6 +118,7 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
         input_end_effector: Vec::with_capacity(n),
         reversed_input_end_effector: Vec::with_capacity(n),
         intention: Vec::with_capacity(n),
+        share: Vec::with_capacity(n),
         trial: Vec::with_capacity(n),
         start: Vec::with_capacity(n),
         short_trials: 0,
@@ -132,6 +136,7 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
             w.input_end_effector.push(trial.end_effector[split.max(1) - 1]);
             w.reversed_input_end_effector.push(trial.end_effector[end - spec.input.max(1)]);
             w.intention.push(window_label(&trial.intention[split..end]));
+            w.share.push(window_share(&trial.intention[split..end]));
             w.trial.push(index);
             w.start.push(start);
         }
@@ -142,9 +147,21 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
 /// The label of a window with target-frame labels `target`: the mode of the first
 /// [`LABEL_FRAMES`] of them, a tie (or no frames) giving 0.
 pub fn window_label(target: &[u8]) -> u8 {
+    let (ones, frames) = label_ones(target);
+    u8::from(2 * ones > frames)
+}
+
+/// The share of label-1 frames among the first [`LABEL_FRAMES`] of `target` (0 without frames):
+/// the window's label is 1 exactly when its share exceeds 0.5.
+pub fn window_share(target: &[u8]) -> f32 {
+    let (ones, frames) = label_ones(target);
+    if frames == 0 { 0.0 } else { ones as f32 / frames as f32 }
+}
+
+/// `(label-1 frames, frames)` among the first [`LABEL_FRAMES`] of `target`.
+fn label_ones(target: &[u8]) -> (usize, usize) {
     let head = &target[..target.len().min(LABEL_FRAMES)];
-    let ones = head.iter().filter(|&&l| l == 1).count();
-    u8::from(2 * ones > head.len())
+    (head.iter().filter(|&&l| l == 1).count(), head.len())
 }
 
 impl Windows {
@@ -227,6 +244,11 @@ impl Windows {
     /// Each window's intention label.
     pub fn intentions(&self) -> &[u8] {
         &self.intention
+    }
+
+    /// Each window's share of label-1 frames (see [`window_share`]).
+    pub fn intention_shares(&self) -> &[f32] {
+        &self.share
     }
 
     /// Each window's trial (index into the slice given to [`windows`]).
