@@ -158,11 +158,11 @@ pub fn motion_terms(cfg: &LossConfig, pred: &Tensor, t: &Targets) -> Result<Term
 fn collaboration(hand: usize, gate_m: Option<f32>, pred: &Tensor, truth: &Tensor, t: &Targets) -> Result<Tensor> {
     let (b, frames) = (pred.dim(0)?, pred.dim(1)?);
     // L_r: last predicted hand (frame H − 1) [B, 3] to the end effector [B, 3] → [B]
-    let last_hand = pred.narrow(1, frames.saturating_sub(1), 1)?.narrow(2, hand, 1)?.reshape((b, 3))?;
-    let mut reach = distance(&last_hand, &t.end_effector)?;
+    let last_hand = |x: &Tensor| x.narrow(1, frames.saturating_sub(1), 1)?.narrow(2, hand, 1)?.reshape((b, 3));
+    let mut reach = distance(&last_hand(pred)?, &t.end_effector)?;
     if let Some(gate) = gate_m {
-        let true_hand = truth.narrow(1, frames.saturating_sub(1), 1)?.narrow(2, hand, 1)?.reshape((b, 3))?;
-        let near = distance(&true_hand, &t.end_effector)?.le(f64::from(gate))?.to_dtype(pred.dtype())?; // [B]
+        // 1 where the true last hand is within the gate of the end effector, else 0 [B]
+        let near = distance(&last_hand(truth)?, &t.end_effector)?.le(f64::from(gate))?.to_dtype(pred.dtype())?;
         reach = (reach * near)?;
     }
     // L_b: mean distance hand → other joints per frame [B, H], predicted vs true
