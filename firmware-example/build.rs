@@ -25,8 +25,8 @@ use std::path::PathBuf;
 use intentmotion::protocol::LINE_CAPACITY;
 use intentmotion::stream::{ALL_JOINTS, StreamConfig};
 use intentmotion::{
-    CLASSIFIER, Classification, FEATURES, FRAMES_IN, Frame, Intention, JOINTS, PREDICTOR, PREDICTOR_CRC32, RIGHT_WRIST,
-    RolloutScratch, Window,
+    CLASSIFIER, Classification, EndEffector, FEATURES, FRAMES_IN, Frame, Intention, JOINTS, PREDICTOR, PREDICTOR_CRC32,
+    RIGHT_WRIST, RolloutScratch, Window,
 };
 
 type BuildResult<T = ()> = Result<T, Box<dyn Error>>;
@@ -182,11 +182,11 @@ fn write_cases(src: &mut String) -> BuildResult {
             frames(src, &PREDICTOR.rollout(&window, intention, Some(ee), &mut scratch)?)?;
             src.push(',');
         }
-        let class = CLASSIFIER.classify(&window, Some(ee), &mut intentmotion::Scratch::new())?;
+        let class = CLASSIFIER.classify(&window, EndEffector::at(Some(ee)), &mut intentmotion::Scratch::new())?;
         src.push_str("], logits: ");
         bits(src, &class.logits)?;
         write!(src, ", class: {}, pipeline: &", class.intention.label())?;
-        let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, Some(ee), &mut scratch)?;
+        let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, EndEffector::at(Some(ee)), &mut scratch)?;
         frames(src, &labelled.frames)?;
         src.push_str(", pipeline_logits: [");
         for step in &labelled.steps {
@@ -406,7 +406,7 @@ fn write_stream(src: &mut String) -> BuildResult {
     let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, ee, &mut scratch)?;
     let line = "{\"frames\":25,\"cmd\":\"predict\",\"intention\":1}";
     expect(&mut s, line, "predict 25 frames, intention 1", &rollout, Intention::NonCollaborative)?;
-    let class = CLASSIFIER.classify(&window, ee, &mut intentmotion::Scratch::new())?;
+    let class = CLASSIFIER.classify(&window, EndEffector::at(ee), &mut intentmotion::Scratch::new())?;
     let pipeline = PREDICTOR.rollout(&window, class.intention, ee, &mut scratch)?;
     let line = "{\"cmd\":\"predict\",\"frames\":25}";
     expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
@@ -417,7 +417,7 @@ fn write_stream(src: &mut String) -> BuildResult {
     s.with_ee = false;
     good(70, &mut s, &mut noise)?;
     let window = Window::new(s.held[s.held.len() - FRAMES_IN..].try_into()?)?;
-    let want = match CLASSIFIER.classify(&window, None, &mut intentmotion::Scratch::new()) {
+    let want = match CLASSIFIER.classify(&window, EndEffector::UNKNOWN, &mut intentmotion::Scratch::new()) {
         Ok(class) => expect_classification(&class)?,
         Err(_) => String::from("Expect::Error(\"no_end_effector\")"),
     };

@@ -10,7 +10,8 @@
 use std::path::PathBuf;
 
 use intentmotion::{
-    ClassifierWeights, FEATURES, FRAMES_IN, Frame, Intention, PredictorWeights, RolloutScratch, Scratch, Window,
+    ClassifierWeights, EndEffector, FEATURES, FRAMES_IN, Frame, Intention, PredictorWeights, RolloutScratch, Scratch,
+    Window,
 };
 use intentmotion_trainer::import::{ImportedModel, import};
 use intentmotion_trainer::pth::read_state_dict;
@@ -158,7 +159,8 @@ fn int8_models_stay_close_to_golden() {
     let mut same_class = 0;
     let cases = golden_c["cases"].as_array().expect("cases");
     for case in cases {
-        let class = classifier.classify(&window(case), None, &mut forward).expect("a world-frame classifier");
+        let class =
+            classifier.classify(&window(case), EndEffector::UNKNOWN, &mut forward).expect("a world-frame classifier");
         same_class += usize::from(class.intention == intention(&case["forward"]["predicted_class"]));
         worst.record("int8 classifier logits", max_error(&class.logits, &case["forward"]["logits"]), f64::INFINITY);
     }
@@ -186,7 +188,8 @@ fn classifier_matches_golden_logits_rollouts_and_mode_of_3() {
     assert_eq!(cases.len(), 10);
     for case in cases {
         let window = window(case);
-        let (class, motion) = classifier.classify_with_motion(&window, None, &mut forward).expect("world frame");
+        let (class, motion) =
+            classifier.classify_with_motion(&window, EndEffector::UNKNOWN, &mut forward).expect("world frame");
         worst.record("classifier logits", max_error(&class.logits, &case["forward"]["logits"]), LOGIT_TOLERANCE);
         assert_eq!(class.intention, intention(&case["forward"]["predicted_class"]), "{}", case["name"]);
         worst.record(
@@ -195,8 +198,8 @@ fn classifier_matches_golden_logits_rollouts_and_mode_of_3() {
             POSITION_TOLERANCE_M,
         );
         for (name, labelled) in [
-            ("self_rollout", classifier.self_rollout(&window, None, &mut scratch)),
-            ("pipeline", classifier.rollout_with(&predictor, &window, None, &mut scratch)),
+            ("self_rollout", classifier.self_rollout(&window, EndEffector::UNKNOWN, &mut scratch)),
+            ("pipeline", classifier.rollout_with(&predictor, &window, EndEffector::UNKNOWN, &mut scratch)),
         ] {
             let labelled = labelled.expect("a world-frame classifier");
             let want = &case[name];

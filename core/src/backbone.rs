@@ -3,8 +3,9 @@
 //!
 //! ```text
 //! window      [50 frames][27]        oldest first
-//! DCT · window            [50 coeffs][27]      frame_major     (folded DCT: spare holds the folded window;
-//!                                                               rows in the order of dct::coefficient_of_row)
+//! fold window             [50][27]             spare           (x[n] ± x[49 − n]; InputFrame::GripperPath: the
+//!                                                               left wrist's 3 columns fold the end effector's path)
+//! DCT of the folded window [50 coeffs][27]     frame_major     (rows in the order of dct::coefficient_of_row)
 //! − origin · DC_ROW_SUM   row 0 only           frame_major     (origin: the end effector, InputFrame::EndEffector;
 //!                                                               else 0)
 //! fc_in (each row)        [50][27]             spare
@@ -28,14 +29,14 @@
 //! multiply-adds per forward. Only the rounding differs from the reference order (the parity
 //! tests bound it against the float64 reference).
 
-use crate::dct::{DC_ROW_SUM, coefficient_of_row, folded_dct};
+use crate::dct::{DC_ROW_SUM, coefficient_of_row, dct_of_folded, fold};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::error::EndEffectorError;
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
-use crate::weights::{Backbone, InputFrame};
-use crate::window::check_values;
+use crate::weights::{Backbone, GRIPPER_PATH_JOINT, InputFrame};
+use crate::window::{EndEffector, check_values};
 
 /// Caller-owned working memory of one forward pass (21.6 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
@@ -68,9 +69,27 @@ impl Default for Scratch {
     }
 }
 
+/// Where a backbone sees its window from, checked ([`Backbone::seen`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Seen<'a> {
+    /// The point taken off every joint of every frame (`[0; 3]`: the window as it is).
+    pub origin: [f32; 3],
+    /// `[50][3]`: the end effector's path, read in the slot of [`GRIPPER_PATH_JOINT`] instead of
+    /// the window's own joint ([`InputFrame::GripperPath`]; `None`: the window's joint).
+    pub path: Option<&'a [[f32; 3]; FRAMES_IN]>,
+}
+
+impl Seen<'_> {
+    /// The window as it is, seen from `origin`.
+    pub(crate) const fn at(origin: [f32; 3]) -> Self {
+        Self { origin, path: None }
+    }
+}
+
 impl<E: Element> Backbone<E> {
     /// The point this backbone sees its windows from: `[0; 3]` in the world frame, the robot's
-    /// end effector at the window's last frame in [`InputFrame::EndEffector`].
+    /// end effector at the window's last frame in [`InputFrame::EndEffector`] (and in
+    /// [`InputFrame::GripperPath`], whose path only a classifier reads: see [`Backbone::seen`]).
     ///
     /// # Errors
     /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and `end_effector`
@@ -79,32 +98,62 @@ impl<E: Element> Backbone<E> {
     pub fn origin(&self, end_effector: Option<[f32; 3]>) -> Result<[f32; 3], EndEffectorError> {
         match (self.input, end_effector) {
             (InputFrame::World, _) => Ok([0.0; 3]),
-            (InputFrame::EndEffector, None) => Err(EndEffectorError::NoEndEffector),
-            (InputFrame::EndEffector, Some(point)) => check_values(&point)
+            (InputFrame::EndEffector | InputFrame::GripperPath, None) => Err(EndEffectorError::NoEndEffector),
+            (InputFrame::EndEffector | InputFrame::GripperPath, Some(point)) => check_values(&point)
                 .map(|()| point)
                 .map_err(|(axis, value)| EndEffectorError::BadEndEffector { axis, value }),
         }
     }
 
-    /// Runs the backbone up to the blocks' output on `window` seen from `origin` (every joint of
-    /// every frame minus `origin`, a point in metres; `[0; 3]`: the window as it is), adding
-    /// `offset` to every DCT row after fc_in; leaves `z` (`[27][50]`) in `scratch` for
-    /// [`Backbone::motion`] and [`Backbone::pooled`]. `origin` comes from [`Backbone::origin`].
+    /// How a classifier's backbone sees its window: [`Backbone::origin`], and in
+    /// [`InputFrame::GripperPath`] the end effector's path, whose last point is the origin.
+    ///
+    /// # Errors
+    /// As [`Backbone::origin`]; [`EndEffectorError::NoEndEffectorPath`] if the model reads the
+    /// path and `end_effector` has none, [`EndEffectorError::BadEndEffector`] for a bad point of it.
+    pub(crate) fn seen<'a>(&self, end_effector: EndEffector<'a>) -> Result<Seen<'a>, EndEffectorError> {
+        if self.input != InputFrame::GripperPath {
+            return Ok(Seen::at(self.origin(end_effector.last)?));
+        }
+        let path = end_effector.path.ok_or(EndEffectorError::NoEndEffectorPath)?;
+        check_values(path.as_flattened())
+            .map_err(|(index, value)| EndEffectorError::BadEndEffector { axis: index % 3, value })?;
+        Ok(Seen { origin: path.last().copied().unwrap_or([0.0; 3]), path: Some(path) })
+    }
+
+    /// Runs the backbone up to the blocks' output on `window` as `seen` says (every joint of
+    /// every frame minus `seen.origin`, a point in metres; the end effector's path in the slot of
+    /// [`GRIPPER_PATH_JOINT`] if `seen.path` holds one), adding `offset` to every DCT row after
+    /// fc_in; leaves `z` (`[27][50]`) in `scratch` for [`Backbone::motion`] and
+    /// [`Backbone::pooled`].
     ///
     /// A constant shift of the frames moves only the DC coefficient: `DCT · (window − origin)` is
     /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0).
-    /// Subtracting `0.0` is exact, so a zero origin leaves every bit as it was.
+    /// Subtracting `0.0` is exact, so a zero origin leaves every bit as it was. The path is folded
+    /// into the joint's 3 columns of the folded window, the same additions that folding a window
+    /// holding the path in that slot makes, so both give the same bits.
     pub(crate) fn forward(
         &self,
         window: &[Frame; FRAMES_IN],
-        origin: &[f32; 3],
+        seen: Seen<'_>,
         offset: &[f32; FEATURES],
         scratch: &mut Scratch,
     ) {
         let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
-        folded_dct(window, spare, frame_major);
+        fold(window, spare);
+        if let Some(path) = seen.path {
+            let mut folded_path = [[0.0f32; 3]; FRAMES_IN];
+            fold(path, &mut folded_path);
+            let columns = GRIPPER_PATH_JOINT.saturating_mul(3)..GRIPPER_PATH_JOINT.saturating_mul(3).saturating_add(3);
+            for (row, folded) in spare.iter_mut().zip(&folded_path) {
+                if let Some(slot) = row.get_mut(columns.clone()) {
+                    slot.copy_from_slice(folded);
+                }
+            }
+        }
+        dct_of_folded(spare, frame_major);
         if let Some(dc) = frame_major.first_mut() {
-            let shift = origin.map(|o| o * DC_ROW_SUM);
+            let shift = seen.origin.map(|o| o * DC_ROW_SUM);
             for joint in dc.chunks_exact_mut(3) {
                 for (value, s) in joint.iter_mut().zip(shift) {
                     *value -= s;

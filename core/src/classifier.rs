@@ -11,16 +11,18 @@
 //! A classifier of [`InputFrame::EndEffector`](crate::InputFrame) sees the window from the
 //! robot's end effector at its last frame: the backbone subtracts that point from every joint
 //! (on the DCT's DC row, see [`crate::backbone`]); the steps of a rollout are seen from the same
-//! point.
+//! point. One of [`InputFrame::GripperPath`](crate::InputFrame) also reads the end effector's path
+//! over the window in the left wrist's slot; at rollout steps 2 and 3 the path moves on with the
+//! window, the end effector held where it was last seen (its future is not known).
 
-use crate::backbone::Scratch;
+use crate::backbone::{Scratch, Seen};
 use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, INTENTIONS, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
 use crate::error::EndEffectorError;
 use crate::predictor::{RolloutScratch, rollout};
 use crate::weights::{ClassifierWeights, Head, Horizon, PredictorWeights};
-use crate::window::{Intention, Window};
+use crate::window::{EndEffector, Intention, Window};
 
 /// One classification.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,33 +45,36 @@ pub struct LabelledRollout {
 }
 
 impl<E: Element> ClassifierWeights<E> {
-    /// Classifies the intention of the person in `window`. `end_effector` is the robot's end
-    /// effector at the window's last frame (metres, the window's frame): a classifier of the
-    /// world frame ignores it, one of [`InputFrame::EndEffector`](crate::InputFrame) needs it.
+    /// Classifies the intention of the person in `window`. `end_effector` is what is known of the
+    /// robot's end effector (metres, the window's frame): a classifier of the world frame ignores
+    /// it, one of [`InputFrame::EndEffector`](crate::InputFrame) needs its position at the last
+    /// frame, one of [`InputFrame::GripperPath`](crate::InputFrame) its path.
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin).
+    /// See [`Backbone::origin`](crate::Backbone::origin); [`EndEffectorError::NoEndEffectorPath`]
+    /// for a classifier of the gripper's path given none.
     pub fn classify(
         &self,
         window: &Window,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
         scratch: &mut Scratch,
     ) -> Result<Classification, EndEffectorError> {
-        Ok(self.classify_frames(window.frames(), self.backbone.origin(end_effector)?, scratch))
+        Ok(self.classify_frames(window.frames(), self.backbone.seen(end_effector)?, scratch))
     }
 
     /// Classifies `window` and returns the classifier network's own 10-frame motion output too
-    /// (in the window's frame).
+    /// (in the window's frame; for a classifier of the gripper's path, its left wrist's slot is a
+    /// motion of the end effector's path added to the window's left wrist, not a left wrist).
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin).
+    /// As [`ClassifierWeights::classify`].
     pub fn classify_with_motion(
         &self,
         window: &Window,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
         scratch: &mut Scratch,
     ) -> Result<(Classification, [Frame; FRAMES_OUT]), EndEffectorError> {
-        let class = self.classify_frames(window.frames(), self.backbone.origin(end_effector)?, scratch);
+        let class = self.classify_frames(window.frames(), self.backbone.seen(end_effector)?, scratch);
         Ok((class, self.backbone.motion(window.frames(), scratch, &IDCT_COLS, &IDCT_ROW_SUMS)))
     }
 
@@ -81,19 +86,19 @@ impl<E: Element> ClassifierWeights<E> {
     /// classifier and by the predictor, each as its own [`InputFrame`](crate::InputFrame) says.
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin).
+    /// As [`ClassifierWeights::classify`], and the predictor's [`Backbone::origin`](crate::Backbone::origin).
     pub fn rollout_with<P: Element>(
         &self,
         predictor: &PredictorWeights<P>,
         window: &Window,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
         scratch: &mut RolloutScratch,
     ) -> Result<LabelledRollout, EndEffectorError> {
         let mut one_shot: Option<[Frame; ONE_SHOT_FRAMES]> = None;
         let mut step = 0usize;
-        let origin = self.backbone.origin(end_effector)?;
-        let predictor_origin = predictor.backbone.origin(end_effector)?;
-        Ok(self.labelled_rollout(window, origin, scratch, |frames, intention, forward| {
+        let seen = self.backbone.seen(end_effector)?;
+        let predictor_origin = predictor.backbone.origin(end_effector.last)?;
+        Ok(self.labelled_rollout(window, seen, scratch, |frames, intention, forward| {
             let first = step.saturating_mul(FRAMES_OUT);
             step = step.saturating_add(1);
             if predictor.horizon != Horizon::OneShot {
@@ -107,15 +112,15 @@ impl<E: Element> ClassifierWeights<E> {
     /// The classifier network rolled out on its own motion output, labelling each step.
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin).
+    /// As [`ClassifierWeights::classify`].
     pub fn self_rollout(
         &self,
         window: &Window,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
         scratch: &mut RolloutScratch,
     ) -> Result<LabelledRollout, EndEffectorError> {
-        let origin = self.backbone.origin(end_effector)?;
-        Ok(self.labelled_rollout(window, origin, scratch, |frames, _, forward| {
+        let seen = self.backbone.seen(end_effector)?;
+        Ok(self.labelled_rollout(window, seen, scratch, |frames, _, forward| {
             self.backbone.motion(frames, forward, &IDCT_COLS, &IDCT_ROW_SUMS)
         }))
     }
@@ -123,15 +128,20 @@ impl<E: Element> ClassifierWeights<E> {
     fn labelled_rollout(
         &self,
         window: &Window,
-        origin: [f32; 3],
+        seen: Seen<'_>,
         scratch: &mut RolloutScratch,
         mut predict: impl FnMut(&[Frame; FRAMES_IN], Intention, &mut Scratch) -> [Frame; FRAMES_OUT],
     ) -> LabelledRollout {
         let mut steps =
             [Classification { logits: [0.0; INTENTIONS], intention: Intention::Collaborative }; ROLLOUT_STEPS];
         let mut step = steps.iter_mut();
+        // `[50][3]`: the path of the current step's window (600 B, only for the gripper's path).
+        let mut path = seen.path.copied();
         let frames = rollout(window, scratch, |frames, forward| {
-            let class = self.classify_frames(frames, origin, forward);
+            let class = self.classify_frames(frames, Seen { path: path.as_ref(), ..seen }, forward);
+            if let Some(path) = path.as_mut() {
+                hold_forward(path, FRAMES_OUT);
+            }
             if let Some(slot) = step.next() {
                 *slot = class;
             }
@@ -141,8 +151,8 @@ impl<E: Element> ClassifierWeights<E> {
         LabelledRollout { frames, steps, intention }
     }
 
-    fn classify_frames(&self, frames: &[Frame; FRAMES_IN], origin: [f32; 3], scratch: &mut Scratch) -> Classification {
-        self.backbone.forward(frames, &origin, &[0.0; FEATURES], scratch);
+    fn classify_frames(&self, frames: &[Frame; FRAMES_IN], seen: Seen<'_>, scratch: &mut Scratch) -> Classification {
+        self.backbone.forward(frames, seen, &[0.0; FEATURES], scratch);
         let logits = self.head.forward(&self.backbone.pooled(scratch));
         let intention = if logits[1] > logits[0] { Intention::NonCollaborative } else { Intention::Collaborative };
         Classification { logits, intention }
@@ -162,6 +172,15 @@ impl<E: Element> Head<E> {
         self.logits.apply(&h2, &mut logits);
         let [logits] = logits;
         logits
+    }
+}
+
+/// Moves `path` on by `frames` frames, the new ones holding its last point.
+fn hold_forward(path: &mut [[f32; 3]; FRAMES_IN], frames: usize) {
+    let last = path.last().copied().unwrap_or([0.0; 3]);
+    path.copy_within(frames.min(FRAMES_IN).., 0);
+    for point in path.iter_mut().skip(FRAMES_IN.saturating_sub(frames)) {
+        *point = last;
     }
 }
 
@@ -210,15 +229,63 @@ mod tests {
         let (relative, world) = (classifier(InputFrame::EndEffector), classifier(InputFrame::World));
         let mut scratch = Box::new(Scratch::new());
         let c = [1.5, -2.0, 0.75];
-        let seen = relative.classify(&window([0.0; 3]), Some(c), &mut scratch).unwrap();
-        let moved = world.classify(&window(c), None, &mut scratch).unwrap();
-        let unmoved = world.classify(&window([0.0; 3]), None, &mut scratch).unwrap();
+        let seen = relative.classify(&window([0.0; 3]), EndEffector::at(Some(c)), &mut scratch).unwrap();
+        let moved = world.classify(&window(c), EndEffector::UNKNOWN, &mut scratch).unwrap();
+        let unmoved = world.classify(&window([0.0; 3]), EndEffector::UNKNOWN, &mut scratch).unwrap();
         for k in 0..INTENTIONS {
             assert!((seen.logits[k] - moved.logits[k]).abs() < 1e-4, "{:?} vs {:?}", seen.logits, moved.logits);
             assert!((seen.logits[k] - unmoved.logits[k]).abs() > 1e-3, "the test must see the shift");
         }
-        let zero = relative.classify(&window([0.0; 3]), Some([0.0; 3]), &mut scratch).unwrap();
+        let zero = relative.classify(&window([0.0; 3]), EndEffector::at(Some([0.0; 3])), &mut scratch).unwrap();
         assert_eq!(zero, unmoved, "a zero origin changes no bit");
+    }
+
+    /// A classifier of the gripper's path classifies a window as the classifier of the end
+    /// effector's frame (the same weights) classifies that window with the path written into the
+    /// left wrist's slot, bit for bit; at rollout steps 2 and 3 the path moves on, held.
+    #[test]
+    fn the_gripper_path_is_read_in_the_left_wrists_slot() {
+        let (path_reader, relative) = (classifier(InputFrame::GripperPath), classifier(InputFrame::EndEffector));
+        let mut scratch = Box::new(RolloutScratch::new());
+        let w = window([0.0; 3]);
+        let path: [[f32; 3]; FRAMES_IN] =
+            core::array::from_fn(|t| [0.5 - 0.01 * t as f32, 0.2, 1.0 + 0.002 * t as f32]);
+        let written = |frames: &[Frame; FRAMES_IN], path: &[[f32; 3]; FRAMES_IN]| {
+            let mut frames = *frames;
+            for (frame, point) in frames.iter_mut().zip(path) {
+                frame[3 * crate::GRIPPER_PATH_JOINT..3 * crate::GRIPPER_PATH_JOINT + 3].copy_from_slice(point);
+            }
+            Window::new(frames).unwrap()
+        };
+        let last = Some(path[FRAMES_IN - 1]);
+        let got = path_reader.classify(&w, EndEffector::path(&path), &mut scratch.forward).unwrap();
+        let want = relative.classify(&written(w.frames(), &path), EndEffector::at(last), &mut scratch.forward).unwrap();
+        assert_eq!(got, want);
+        assert_ne!(got, relative.classify(&w, EndEffector::at(last), &mut scratch.forward).unwrap(), "the path counts");
+        assert_eq!(
+            path_reader.classify(&w, EndEffector::at(last), &mut scratch.forward),
+            Err(EndEffectorError::NoEndEffectorPath)
+        );
+        let mut bad = path;
+        bad[7][2] = f32::INFINITY;
+        assert_eq!(
+            path_reader.classify(&w, EndEffector::path(&bad), &mut scratch.forward),
+            Err(EndEffectorError::BadEndEffector { axis: 2, value: f32::INFINITY })
+        );
+        // Rollout steps: the step-2 window ends 10 predicted frames later; its path too, held.
+        let rolled = path_reader.self_rollout(&w, EndEffector::path(&path), &mut scratch).unwrap();
+        assert_eq!(rolled.steps[0], want);
+        let mut held = path;
+        hold_forward(&mut held, FRAMES_OUT);
+        assert_eq!(held[FRAMES_IN - FRAMES_OUT - 1], path[FRAMES_IN - 1]);
+        assert!(held[FRAMES_IN - FRAMES_OUT..].iter().all(|p| *p == path[FRAMES_IN - 1]));
+        let mut step2 = [[0.0; FEATURES]; FRAMES_IN];
+        step2[..FRAMES_IN - FRAMES_OUT].copy_from_slice(&w.frames()[FRAMES_OUT..]);
+        // The path reader's own motion (its left wrist's slot is not a wrist, and is overwritten).
+        let (_, own) = path_reader.classify_with_motion(&w, EndEffector::path(&path), &mut scratch.forward).unwrap();
+        step2[FRAMES_IN - FRAMES_OUT..].copy_from_slice(&own);
+        let second = relative.classify(&written(&step2, &held), EndEffector::at(last), &mut scratch.forward).unwrap();
+        assert_eq!(rolled.steps[1], second);
     }
 
     #[test]
@@ -226,15 +293,18 @@ mod tests {
         let (relative, world) = (classifier(InputFrame::EndEffector), classifier(InputFrame::World));
         let mut scratch = Box::new(RolloutScratch::new());
         let w = window([0.0; 3]);
-        assert_eq!(relative.classify(&w, None, &mut scratch.forward), Err(EndEffectorError::NoEndEffector));
-        let nan = relative.classify(&w, Some([0.0, f32::NAN, 0.0]), &mut scratch.forward);
+        assert_eq!(
+            relative.classify(&w, EndEffector::UNKNOWN, &mut scratch.forward),
+            Err(EndEffectorError::NoEndEffector)
+        );
+        let nan = relative.classify(&w, EndEffector::at(Some([0.0, f32::NAN, 0.0])), &mut scratch.forward);
         assert!(matches!(nan, Err(EndEffectorError::BadEndEffector { axis: 1, value }) if value.is_nan()), "{nan:?}");
         assert_eq!(
-            relative.classify(&w, Some([0.0, 0.0, 25.0]), &mut scratch.forward),
+            relative.classify(&w, EndEffector::at(Some([0.0, 0.0, 25.0])), &mut scratch.forward),
             Err(EndEffectorError::BadEndEffector { axis: 2, value: 25.0 })
         );
-        assert_eq!(relative.self_rollout(&w, None, &mut scratch), Err(EndEffectorError::NoEndEffector));
-        let ignored = world.classify(&w, Some([9.0, 9.0, 9.0]), &mut scratch.forward);
-        assert_eq!(ignored, world.classify(&w, None, &mut scratch.forward));
+        assert_eq!(relative.self_rollout(&w, EndEffector::UNKNOWN, &mut scratch), Err(EndEffectorError::NoEndEffector));
+        let ignored = world.classify(&w, EndEffector::at(Some([9.0, 9.0, 9.0])), &mut scratch.forward);
+        assert_eq!(ignored, world.classify(&w, EndEffector::UNKNOWN, &mut scratch.forward));
     }
 }

@@ -50,6 +50,13 @@ pub fn folded_dct<const F: usize>(
     folded: &mut [[f32; F]; FRAMES_IN],
     out: &mut [[f32; F]; FRAMES_IN],
 ) {
+    fold(window, folded);
+    dct_of_folded(folded, out);
+}
+
+/// The first half of [`folded_dct`]: `folded` = the sums `x[n] + x[49 − n]` (rows `0..25`) and the
+/// differences `x[n] − x[49 − n]` (rows `25..50`) of each column of `window`.
+pub fn fold<const F: usize>(window: &[[f32; F]; FRAMES_IN], folded: &mut [[f32; F]; FRAMES_IN]) {
     let (early, late) = window.split_at(FOLDED_FRAMES);
     let (sums, differences) = folded.split_at_mut(FOLDED_FRAMES);
     for (((sum, difference), x), y) in sums.iter_mut().zip(differences.iter_mut()).zip(early).zip(late.iter().rev()) {
@@ -58,6 +65,11 @@ pub fn folded_dct<const F: usize>(
             *d = x - y;
         }
     }
+}
+
+/// The second half of [`folded_dct`]: the DCT coefficients of a [`fold`]ed window, in the row
+/// order of [`coefficient_of_row`].
+pub fn dct_of_folded<const F: usize>(folded: &[[f32; F]; FRAMES_IN], out: &mut [[f32; F]; FRAMES_IN]) {
     let (folded_halves, _) = folded.as_chunks::<FOLDED_FRAMES>();
     let (out_halves, _) = out.as_chunks_mut::<FOLDED_FRAMES>();
     for ((table, half), out_half) in [&DCT_EVEN, &DCT_ODD].into_iter().zip(folded_halves).zip(out_halves) {

@@ -65,6 +65,9 @@ impl core::error::Error for WindowError {}
 pub enum EndEffectorError {
     /// The model sees its window from the end effector, and none was given.
     NoEndEffector,
+    /// The model reads the end effector's path over the window ([`crate::InputFrame::GripperPath`]),
+    /// and it was not given in every frame (a gap no longer than the stream bridges is held).
+    NoEndEffectorPath,
     /// The end effector given is not finite or beyond ±[`crate::PLAUSIBLE_LIMIT_M`].
     BadEndEffector {
         /// 0 = x, 1 = y, 2 = z.
@@ -79,6 +82,9 @@ impl fmt::Display for EndEffectorError {
         match self {
             Self::NoEndEffector => {
                 f.write_str("the model sees its window from the end effector: give its position with the window")
+            }
+            Self::NoEndEffectorPath => {
+                f.write_str("the model reads the end effector's path: give its position with every frame of the window")
             }
             Self::BadEndEffector { axis, value } => write!(
                 f,

@@ -11,7 +11,8 @@
 //!               shifts, int8 fc_in/fc_out) are not
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier;
 //!               6, 7 and 5 are 0, 1 and 2 reading windows relative to the end effector (the same tensors; see
-//!               [`InputFrame`]). Kinds with the same tensors differ in two bits, so no one-bit flip of the
+//!               [`InputFrame`]), 12 is 5 reading the end effector's path too ([`InputFrame::GripperPath`]).
+//!               Kinds with the same tensors differ in at least two bits, so no one-bit flip of the
 //!               (unchecksummed) header turns a file into a valid one of another frame
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
 //!  8      16    dims, 8 × u16 LE: frames_in 50, frames_out 10 (25: a one-shot predictor), features 27, blocks 48
@@ -83,6 +84,9 @@ pub enum ModelKind {
     Classifier = 2,
     /// Intention classifier reading its window relative to the end effector (the tensors of 2).
     ClassifierEndEffector = 5,
+    /// Intention classifier reading its window relative to the end effector, with the end
+    /// effector's path in the left wrist's slot (the tensors of 2).
+    ClassifierGripperPath = 12,
     /// IntentMotion predictor reading its window relative to the end effector (the tensors of 0).
     PredictorEndEffector = 6,
     /// siMLPe predictor reading its window relative to the end effector (the tensors of 1).
@@ -91,11 +95,12 @@ pub enum ModelKind {
 
 impl ModelKind {
     /// Every kind.
-    pub const ALL: [Self; 6] = [
+    pub const ALL: [Self; 7] = [
         Self::Predictor,
         Self::PredictorNoIntention,
         Self::Classifier,
         Self::ClassifierEndEffector,
+        Self::ClassifierGripperPath,
         Self::PredictorEndEffector,
         Self::PredictorNoIntentionEndEffector,
     ];
@@ -105,9 +110,9 @@ impl ModelKind {
         Self::ALL.into_iter().find(|&kind| kind as u8 == byte)
     }
 
-    /// Whether the file holds a classifier (of either input frame).
+    /// Whether the file holds a classifier (of any input frame).
     pub const fn is_classifier(self) -> bool {
-        matches!(self, Self::Classifier | Self::ClassifierEndEffector)
+        matches!(self, Self::Classifier | Self::ClassifierEndEffector | Self::ClassifierGripperPath)
     }
 
     /// The frame the model reads its window in.
@@ -117,6 +122,7 @@ impl ModelKind {
             Self::ClassifierEndEffector | Self::PredictorEndEffector | Self::PredictorNoIntentionEndEffector => {
                 InputFrame::EndEffector
             }
+            Self::ClassifierGripperPath => InputFrame::GripperPath,
         }
     }
 
@@ -545,13 +551,14 @@ impl<E: Element> PredictorWeights<E> {
         backbone.visit(v, |v| if *conditioned { v.f32s(embedding.as_flattened_mut()) } else { Ok(()) })
     }
 
-    /// The model kind this predictor is written as.
+    /// The model kind this predictor is written as (a predictor reads
+    /// [`InputFrame::GripperPath`] as [`InputFrame::EndEffector`], and is written so).
     pub fn kind(&self) -> ModelKind {
         match (self.conditioned, self.backbone.input) {
             (true, InputFrame::World) => ModelKind::Predictor,
             (false, InputFrame::World) => ModelKind::PredictorNoIntention,
-            (true, InputFrame::EndEffector) => ModelKind::PredictorEndEffector,
-            (false, InputFrame::EndEffector) => ModelKind::PredictorNoIntentionEndEffector,
+            (true, InputFrame::EndEffector | InputFrame::GripperPath) => ModelKind::PredictorEndEffector,
+            (false, InputFrame::EndEffector | InputFrame::GripperPath) => ModelKind::PredictorNoIntentionEndEffector,
         }
     }
 }
@@ -574,6 +581,7 @@ impl<E: Element> ClassifierWeights<E> {
         match self.backbone.input {
             InputFrame::World => ModelKind::Classifier,
             InputFrame::EndEffector => ModelKind::ClassifierEndEffector,
+            InputFrame::GripperPath => ModelKind::ClassifierGripperPath,
         }
     }
 }
@@ -790,6 +798,12 @@ mod tests {
         let header = read_classifier(&relative, &mut *back).unwrap();
         assert_eq!((header.kind, back.backbone.input), (ModelKind::ClassifierEndEffector, InputFrame::EndEffector));
         assert!(*back == *c);
+        // And one reading the gripper's path too: kind 12.
+        c.backbone.input = InputFrame::GripperPath;
+        let path = c.to_weight_file();
+        assert_eq!((path[6], path.len()), (ModelKind::ClassifierGripperPath as u8, bytes.len()));
+        read_classifier(&path, &mut *back).unwrap();
+        assert_eq!(back.backbone.input, InputFrame::GripperPath);
         read_classifier(&bytes, &mut *back).unwrap();
         assert_eq!(back.backbone.input, InputFrame::World, "the kind sets the input frame");
 
@@ -806,6 +820,9 @@ mod tests {
             assert!(*back == *p);
             read_predictor(&world, &mut *back).unwrap();
             assert_eq!(back.backbone.input, InputFrame::World);
+            // A predictor does not read the gripper's path: it is written as one of the end effector's frame.
+            p.backbone.input = InputFrame::GripperPath;
+            assert_eq!(p.to_weight_file(), relative);
         }
     }
 

@@ -24,7 +24,10 @@
 //!
 //! Either model reads its window in the tracker's frame or relative to the robot's end effector
 //! ([`InputFrame`], the weight file's model kind); the backbone takes the end effector out of the
-//! DCT's DC row, so both run on the same window and the predictor's output stays in its frame.
+//! DCT's DC row, so both run on the same window and the predictor's output stays in its frame. A
+//! classifier can also read the end effector's own path over the window, in the left wrist's
+//! slot ([`InputFrame::GripperPath`]); the [`FrameStream`] keeps the end effector of every frame
+//! for it, and a command passes what is known of it as an [`EndEffector`].
 //!
 //! Weights are plain structs: on a microcontroller the root crate `intentmotion` generates them as
 //! `static` tables in flash from a weight file; on a host they are read from a file into a `Box`.
@@ -102,5 +105,7 @@ pub use linear::{Linear, Matrix};
 pub use predictor::RolloutScratch;
 pub use protocol::{ProtocolError, Session};
 pub use stream::{FrameStream, StreamConfig, StreamError};
-pub use weights::{Backbone, Block, ClassifierWeights, Head, Horizon, InputFrame, PredictorWeights};
-pub use window::{Intention, PLAUSIBLE_LIMIT_M, Window};
+pub use weights::{
+    Backbone, Block, ClassifierWeights, GRIPPER_PATH_JOINT, Head, Horizon, InputFrame, PredictorWeights,
+};
+pub use window::{EndEffector, Intention, PLAUSIBLE_LIMIT_M, Window};

@@ -14,7 +14,7 @@
 //! 10-frame model (the paper's) runs 3 forwards, each time sliding the 50-frame window by the
 //! 10 frames just predicted, with the same intention, and reports the first 25 of the 30 frames.
 
-use crate::backbone::Scratch;
+use crate::backbone::{Scratch, Seen};
 use crate::dct::{IDCT_COLS, IDCT_COLS_ONE_SHOT, IDCT_ROW_SUMS, IDCT_ROW_SUMS_ONE_SHOT};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
@@ -95,7 +95,7 @@ impl<E: Element> PredictorWeights<E> {
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; FRAMES_OUT] {
-        self.backbone.forward(frames, &origin, self.offset(intention), scratch);
+        self.backbone.forward(frames, Seen::at(origin), self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)
     }
 
@@ -107,7 +107,7 @@ impl<E: Element> PredictorWeights<E> {
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; ONE_SHOT_FRAMES] {
-        self.backbone.forward(frames, &origin, self.offset(intention), scratch);
+        self.backbone.forward(frames, Seen::at(origin), self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
     }
 

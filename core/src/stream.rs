@@ -22,6 +22,10 @@
 //!   window is available the moment its last frame arrives). A *run* of consecutive slots in
 //!   which a joint is missing is *bridged* if it is at most `max_gap` slots long (default 5,
 //!   0.17 s) and the joint was observed before it since the last reset.
+//! * **The end effector** sent with a frame ([`FrameStream::push_with_end_effector`]) is kept per
+//!   slot too, as a tenth tracked point with the same rules: held over a bridged run, its path
+//!   over the window ([`FrameStream::end_effector_path`]) available iff no slot of the last 50
+//!   lies in a run that is not bridged. The joints' readiness does not depend on it.
 //! * **Ready.** [`FrameStream::window`] succeeds iff the last 50 slots contain, for every joint,
 //!   no slot of a run that is not bridged — a run counts with its full length, also the part
 //!   that has already left the window. So after a joint is lost for more than `max_gap` slots
@@ -60,6 +64,12 @@ use crate::window::{Window, check_values};
 
 /// The `valid` mask with every joint observed: bits 0..9.
 pub const ALL_JOINTS: u16 = (1 << JOINTS) - 1;
+
+/// The bit of the end effector in a [`Slot`]'s `observed` mask (above the joints').
+pub const END_EFFECTOR_BIT: u16 = 1 << JOINTS;
+
+/// Points whose runs a stream counts: the 9 joints, then the end effector.
+const TRACKED: usize = JOINTS + 1;
 
 /// How a stream samples time and how long it bridges a missing joint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -135,10 +145,13 @@ impl Default for StreamConfig {
 pub struct Slot {
     /// Milliseconds; for an inserted missing frame, its expected time.
     pub timestamp: u64,
-    /// Joints observed in this slot (bit `j` = joint `j`); the others hold earlier values.
+    /// Joints observed in this slot (bit `j` = joint `j`), and [`END_EFFECTOR_BIT`] if the end
+    /// effector was; the others hold earlier values.
     pub observed: u16,
     /// `[3 * joint + axis]`, metres, missing joints filled with their held values.
     pub frame: Frame,
+    /// The end effector, metres, held like a joint (0 before it is first seen).
+    pub end_effector: [f32; 3],
 }
 
 /// What an accepted push did.
@@ -161,20 +174,23 @@ pub struct FrameStream {
     /// each joint's last observed coordinates (0 for joints never seen): the values to hold. A
     /// [`Window`] (checked again by [`FrameStream::ready_window`]), so that a command borrows it.
     frames: Window,
+    /// `[50][3]`: the slots' end effector, aligned with `frames`, held like a joint.
+    end_effectors: [[f32; 3]; FRAMES_IN],
     /// `[50]`: the slots' timestamps, aligned with `frames`.
     timestamps: [u64; FRAMES_IN],
-    /// `[50]`: the slots' observed joints, aligned with `frames`.
+    /// `[50]`: the slots' observed joints and end effector, aligned with `frames`.
     observed: [u16; FRAMES_IN],
     /// Slots stored, ≤ 50.
     len: usize,
     /// The last accepted timestamp.
     last_timestamp: Option<u64>,
-    /// Joints observed at least once since the last reset.
+    /// Joints (and the end effector) observed at least once since the last reset.
     seen: u16,
-    /// `[9]`: each joint's current run of missing slots (0 when last observed).
-    run: [usize; JOINTS],
-    /// `[9]`: how many of the most recent slots (≤ 50) belong to no unbridged run of the joint.
-    clean: [usize; JOINTS],
+    /// `[10]`: each joint's (then the end effector's) current run of missing slots (0 when last
+    /// observed).
+    run: [usize; TRACKED],
+    /// `[10]`: how many of the most recent slots (≤ 50) belong to no unbridged run of the point.
+    clean: [usize; TRACKED],
 }
 
 impl FrameStream {
@@ -183,22 +199,39 @@ impl FrameStream {
         Self {
             config,
             frames: Window::ZEROS,
+            end_effectors: [[0.0; 3]; FRAMES_IN],
             timestamps: [0; FRAMES_IN],
             observed: [0; FRAMES_IN],
             len: 0,
             last_timestamp: None,
             seen: 0,
-            run: [0; JOINTS],
-            clean: [0; JOINTS],
+            run: [0; TRACKED],
+            clean: [0; TRACKED],
         }
     }
 
-    /// Appends the frame seen at `timestamp` (ms), with the joints in `valid` reported tracked.
+    /// Appends the frame seen at `timestamp` (ms), with the joints in `valid` reported tracked,
+    /// and no end effector.
     ///
     /// # Errors
     /// [`StreamError::OutOfOrder`] if `timestamp` is not after the last accepted one,
     /// [`StreamError::InvalidMask`] if `valid` has bits above joint 8. Either way nothing changes.
     pub fn push(&mut self, timestamp: u64, frame: &Frame, valid: u16) -> Result<Pushed, StreamError> {
+        self.push_with_end_effector(timestamp, frame, valid, None)
+    }
+
+    /// [`FrameStream::push`], with the robot's end effector in that frame if it is known (a point
+    /// that is not finite or beyond ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M) counts as missing).
+    ///
+    /// # Errors
+    /// As [`FrameStream::push`].
+    pub fn push_with_end_effector(
+        &mut self,
+        timestamp: u64,
+        frame: &Frame,
+        valid: u16,
+        end_effector: Option<[f32; 3]>,
+    ) -> Result<Pushed, StreamError> {
         if valid & !ALL_JOINTS != 0 {
             return Err(StreamError::InvalidMask { mask: valid });
         }
@@ -211,14 +244,19 @@ impl FrameStream {
             self.insert_missing(timestamp, missing);
         }
         let observed = observed_joints(frame, valid);
-        self.shift(timestamp, observed);
+        let end_effector = end_effector.filter(|point| check_values(point).is_ok());
+        let tracked = if end_effector.is_some() { observed | END_EFFECTOR_BIT } else { observed };
+        self.shift(timestamp, tracked);
         let row = self.frames.frames_mut().last_mut().map(|row| row.chunks_exact_mut(3)).into_iter().flatten();
         for (joint, (held, new)) in row.zip(frame.chunks_exact(3)).enumerate() {
             if observed & joint_bit(joint) != 0 {
                 held.copy_from_slice(new);
             }
         }
-        self.account(observed, 1);
+        if let (Some(point), Some(held)) = (end_effector, self.end_effectors.last_mut()) {
+            *held = point;
+        }
+        self.account(tracked, 1);
         self.last_timestamp = Some(timestamp);
         Ok(Pushed { observed, inserted: missing, have: self.have() })
     }
@@ -244,14 +282,33 @@ impl FrameStream {
 
     /// Usable slots: the most recent slots clean for every joint, at most 50.
     pub fn have(&self) -> usize {
-        self.clean.iter().copied().min().unwrap_or(0)
+        self.clean.iter().take(JOINTS).copied().min().unwrap_or(0)
+    }
+
+    /// The end effector over the last 50 slots, oldest first, bridged runs holding its last
+    /// value; `None` unless all 50 are clean for it (see the module docs). Aligned with
+    /// [`FrameStream::window`]'s frames.
+    pub fn end_effector_path(&self) -> Option<&[[f32; 3]; FRAMES_IN]> {
+        let have = self.clean.get(JOINTS).copied().unwrap_or(0);
+        (have >= FRAMES_IN).then_some(&self.end_effectors)
+    }
+
+    /// The end effector sent with the last accepted frame, if one was.
+    pub fn last_end_effector(&self) -> Option<[f32; 3]> {
+        let observed = self.observed.last().copied().unwrap_or(0) & END_EFFECTOR_BIT != 0;
+        if observed && self.len > 0 { self.end_effectors.last().copied() } else { None }
     }
 
     /// The stored slots (up to 50), oldest first.
     pub fn slots(&self) -> impl Iterator<Item = Slot> + '_ {
         let stored = FRAMES_IN.saturating_sub(self.len);
-        let rows = self.frames.frames().iter().zip(&self.timestamps).zip(&self.observed).skip(stored);
-        rows.map(|((&frame, &timestamp), &observed)| Slot { timestamp, observed, frame })
+        let rows = self.frames.frames().iter().zip(&self.end_effectors).zip(&self.timestamps).zip(&self.observed);
+        rows.skip(stored).map(|(((&frame, &end_effector), &timestamp), &observed)| Slot {
+            timestamp,
+            observed,
+            frame,
+            end_effector,
+        })
     }
 
     /// The last accepted timestamp, if any.
@@ -268,13 +325,14 @@ impl FrameStream {
     pub fn reset(&mut self) {
         // Field by field: `*self = Self::new(..)` would build a 6 KB temporary on the stack.
         self.frames.frames_mut().fill([0.0; FEATURES]);
+        self.end_effectors = [[0.0; 3]; FRAMES_IN];
         self.timestamps = [0; FRAMES_IN];
         self.observed = [0; FRAMES_IN];
         self.len = 0;
         self.last_timestamp = None;
         self.seen = 0;
-        self.run = [0; JOINTS];
-        self.clean = [0; JOINTS];
+        self.run = [0; TRACKED];
+        self.clean = [0; TRACKED];
     }
 
     /// Writes the `missing` slots before a frame at `next` (only the last 50 can stay in the
@@ -291,6 +349,7 @@ impl FrameStream {
     /// Appends a slot that holds the last slot's values.
     fn shift(&mut self, timestamp: u64, observed: u16) {
         self.frames.frames_mut().copy_within(1.., 0); // the last row stays: the held values
+        self.end_effectors.copy_within(1.., 0);
         self.timestamps.copy_within(1.., 0);
         self.observed.copy_within(1.., 0);
         if let Some(last) = self.timestamps.last_mut() {
@@ -302,8 +361,8 @@ impl FrameStream {
         self.len = self.len.saturating_add(1).min(FRAMES_IN);
     }
 
-    /// Updates the run counters for `slots` new slots in which the joints of `observed` were
-    /// observed (only possible for one slot) and every other joint was missing.
+    /// Updates the run counters for `slots` new slots in which the joints (and end effector) of
+    /// `observed` were observed (only possible for one slot) and every other one was missing.
     fn account(&mut self, observed: u16, slots: usize) {
         let max_gap = self.config.max_gap;
         for (joint, (run, clean)) in self.run.iter_mut().zip(self.clean.iter_mut()).enumerate() {
@@ -562,6 +621,43 @@ mod tests {
         assert_eq!(stream.window().unwrap().frames()[0], frame(1));
     }
 
+    /// The end effector is kept per slot with the joints' rules; the joints' readiness ignores it.
+    #[test]
+    fn the_end_effector_path_is_held_and_bridged_like_a_joint() {
+        let ee = |k: usize| [0.01 * k as f32, -0.5, 1.0];
+        let mut stream = FrameStream::new(StreamConfig::DEFAULT);
+        for k in 0..50 {
+            stream.push_with_end_effector(ts(k), &frame(k), ALL_JOINTS, Some(ee(k))).unwrap();
+        }
+        let want: [[f32; 3]; FRAMES_IN] = core::array::from_fn(ee);
+        assert_eq!(stream.end_effector_path(), Some(&want));
+        assert_eq!(stream.last_end_effector(), Some(ee(49)));
+        assert_eq!(stream.slots().last().map(|s| s.observed), Some(ALL_JOINTS | END_EFFECTOR_BIT));
+        // 5 frames without it (one NaN): held, bridged; the last frame's is gone.
+        for k in 50..55 {
+            let point = if k == 52 { Some([f32::NAN, 0.0, 0.0]) } else { None };
+            stream.push_with_end_effector(ts(k), &frame(k), ALL_JOINTS, point).unwrap();
+        }
+        assert_eq!(stream.last_end_effector(), None);
+        let path = *stream.end_effector_path().unwrap();
+        assert_eq!(&path[..45], &want[5..]);
+        assert!(path[45..].iter().all(|&p| p == ee(49)), "held");
+        // A sixth: not bridged, and the path waits for 50 clean slots; the joints do not.
+        stream.push(ts(55), &frame(55), ALL_JOINTS).unwrap();
+        assert_eq!(stream.end_effector_path(), None);
+        assert!(stream.window().is_ok());
+        for k in 56..106 {
+            stream.push_with_end_effector(ts(k), &frame(k), ALL_JOINTS, Some(ee(k))).unwrap();
+            assert_eq!(stream.end_effector_path().is_some(), k == 105, "{k}");
+        }
+        // Never given: no path, a ready window.
+        let plain = stream_of(50);
+        assert_eq!((plain.end_effector_path(), plain.last_end_effector()), (None, None));
+        assert!(plain.window().is_ok());
+        stream.reset();
+        assert_eq!((stream.end_effector_path(), stream.last_end_effector()), (None, None));
+    }
+
     #[test]
     fn a_skipped_frame_is_inserted_and_held() {
         let mut stream = stream_of(49);
@@ -569,7 +665,7 @@ mod tests {
         let pushed = stream.push(ts(50), &frame(50), ALL_JOINTS).unwrap();
         assert_eq!(pushed, Pushed { observed: ALL_JOINTS, inserted: 1, have: 50 });
         let slots: Vec<_> = stream.slots().collect();
-        assert_eq!(slots[48], Slot { timestamp: ts(49), observed: 0, frame: frame(48) });
+        assert_eq!(slots[48], Slot { timestamp: ts(49), observed: 0, frame: frame(48), end_effector: [0.0; 3] });
         assert_eq!(slots[49].frame, frame(50));
         assert_eq!(stream.window().unwrap().frames()[48], frame(48));
     }

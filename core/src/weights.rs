@@ -115,7 +115,16 @@ pub enum InputFrame {
     /// Every joint minus the robot's end effector at the window's last frame (one `[3]` offset
     /// for the whole window; the model needs that position with each window).
     EndEffector,
+    /// [`InputFrame::EndEffector`], with the left wrist's slot ([`GRIPPER_PATH_JOINT`]) holding the
+    /// end effector's own path over the window's 50 frames instead of the left wrist: the model
+    /// sees the gripper move as well as the person (classifiers only: a predictor does not read
+    /// the path, it reads its window as [`InputFrame::EndEffector`]).
+    GripperPath,
 }
+
+/// The joint whose slot a model of [`InputFrame::GripperPath`] reads the end effector's path in:
+/// the left wrist, the hand that does not hand over.
+pub const GRIPPER_PATH_JOINT: usize = 5;
 
 /// The intention classifier: backbone (no embedding) + head.
 #[derive(Clone, Debug, PartialEq)]

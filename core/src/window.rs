@@ -66,6 +66,32 @@ impl Window {
     }
 }
 
+/// What a command knows of the robot's end effector, in the window's frame (metres): the models
+/// of [`InputFrame::EndEffector`](crate::InputFrame) need its position at the window's last
+/// frame, those of [`InputFrame::GripperPath`](crate::InputFrame) its path over all 50 frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EndEffector<'a> {
+    /// At the window's last frame.
+    pub last: Option<[f32; 3]>,
+    /// At each of the window's 50 frames, oldest first.
+    pub path: Option<&'a [[f32; 3]; FRAMES_IN]>,
+}
+
+impl<'a> EndEffector<'a> {
+    /// Nothing known: enough for models of the world frame.
+    pub const UNKNOWN: Self = Self { last: None, path: None };
+
+    /// Known at the window's last frame only (`None`: not known).
+    pub const fn at(last: Option<[f32; 3]>) -> Self {
+        Self { last, path: None }
+    }
+
+    /// Known at every frame of the window; the last point is the position at its last frame.
+    pub fn path(path: &'a [[f32; 3]; FRAMES_IN]) -> Self {
+        Self { last: path.last().copied(), path: Some(path) }
+    }
+}
+
 /// Returns the first non-finite or implausible `(index, value)` of `values`: a frame's 27
 /// coordinates, a joint's or the end effector's 3.
 pub(crate) fn check_values(values: &[f32]) -> Result<(), (usize, f32)> {

@@ -31,8 +31,8 @@ use intentmotion_core::protocol::{
 };
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
 use intentmotion_core::{
-    ClassifierWeights, FEATURES, FRAMES_IN, FRAMES_OUT, Frame, InputFrame, Intention, JOINTS, PredictorWeights,
-    ROLLOUT_FRAMES, RolloutScratch, Scratch,
+    ClassifierWeights, EndEffector, FEATURES, FRAMES_IN, FRAMES_OUT, Frame, InputFrame, Intention, JOINTS,
+    PredictorWeights, ROLLOUT_FRAMES, RolloutScratch, Scratch,
 };
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
@@ -324,7 +324,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
         } else if torn {
             Expect::Nothing
         } else {
-            let pushed = reference.push(timestamp, &joints, valid);
+            let pushed = reference.push_with_end_effector(timestamp, &joints, valid, ee);
             if pushed.is_ok() {
                 counts.accepted_frames += 1;
                 reference_ee = ee;
@@ -368,7 +368,7 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                 Ok(window) => {
                     counts.predictions += 1;
                     let s = &mut *scratch;
-                    let classified = classifier.classify(&window, reference_ee, &mut forward);
+                    let classified = classifier.classify(&window, EndEffector::at(reference_ee), &mut forward);
                     if kind == 4 {
                         expect_reply(&classified.map(Response::Classification).map_err(ProtocolError::EndEffector))
                     } else {

@@ -27,8 +27,8 @@ use defmt_semihosting as _;
 use intentmotion::protocol::{LINE_CAPACITY, LineBuffer, REPLY_CAPACITY, Response, Session, write_reply};
 use intentmotion::stream::StreamConfig;
 use intentmotion::{
-    CLASSIFIER, CLASSIFIER_SOURCE, FEATURES, FRAMES_IN, Frame, Intention, PREDICTOR, PREDICTOR_CRC32, PREDICTOR_SOURCE,
-    RolloutScratch, Scratch, Storage, Window,
+    CLASSIFIER, CLASSIFIER_SOURCE, EndEffector, FEATURES, FRAMES_IN, Frame, Intention, PREDICTOR, PREDICTOR_CRC32,
+    PREDICTOR_SOURCE, RolloutScratch, Scratch, Storage, Window,
 };
 
 use expected::{Bits, CASES, Case, Expect, HOST_PREDICTOR_CRC32, STREAM, STREAM_EXPECT};
@@ -148,9 +148,10 @@ fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout
             Err(_) => report.check(format_args!("{name}: rollout, intention {i}: the predictor runs"), false),
         };
     }
-    let (Ok(class), Ok(labelled)) =
-        (CLASSIFIER.classify(&window, ee, scratch), CLASSIFIER.rollout_with(&PREDICTOR, &window, ee, rollout))
-    else {
+    let (Ok(class), Ok(labelled)) = (
+        CLASSIFIER.classify(&window, EndEffector::at(ee), scratch),
+        CLASSIFIER.rollout_with(&PREDICTOR, &window, EndEffector::at(ee), rollout),
+    ) else {
         report.check(format_args!("{name}: the classifier classifies the window"), false);
         return;
     };
@@ -216,7 +217,7 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     let Some(window) = window_of(CASES[1].window) else { return };
     let ee = Some(CASES[1].end_effector.map(f32::from_bits));
     let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, ee, scratch));
-    let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, ee, scratch));
+    let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, EndEffector::at(ee), scratch));
     let pipeline = br#"{"cmd":"predict","frames":25}"#;
     let (_, line) = measure::peak_stack(|| session.handle_line(pipeline, reply));
     say!(
@@ -238,7 +239,7 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     {
         say!("FAIL the measured predictor needs an end effector it was not given");
     }
-    if measure::counted(|| CLASSIFIER.classify(black_box(&window), black_box(ee), scratch)).is_err() {
+    if measure::counted(|| CLASSIFIER.classify(black_box(&window), EndEffector::at(black_box(ee)), scratch)).is_err() {
         say!("FAIL the measured classifier needs an end effector it was not given");
     }
     if measure::counted(|| session.handle_line(black_box(pipeline), reply)).is_err() {

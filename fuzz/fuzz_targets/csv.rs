@@ -34,10 +34,12 @@ fn scratch_dir() -> &'static Path {
     })
 }
 
-fn window_text(frames: &[[f32; 27]]) -> String {
+/// A window CSV of `frames`, each row followed by the end effector of `path` if there is one.
+fn window_text(frames: &[[f32; 27]], path: Option<&[[f32; 3]; 50]>) -> String {
     let mut text = String::from("c0,c1\n");
-    for frame in frames {
-        let row: Vec<String> = frame.iter().map(|v| v.to_string()).collect();
+    for (t, frame) in frames.iter().enumerate() {
+        let ee = path.map(|p| &p[t][..]).unwrap_or_default();
+        let row: Vec<String> = frame.iter().chain(ee).map(|v| v.to_string()).collect();
         text.push_str(&row.join(","));
         text.push('\n');
     }
@@ -71,8 +73,10 @@ fn seeds() -> Seeds {
     let mut rng = Rng::new(7);
     let mut seeds = Seeds::new();
     let frames: Vec<[f32; 27]> = (0..50).map(skeleton).collect();
-    seeds.push(("window".into(), [b"\x00".as_slice(), window_text(&frames).as_bytes()].concat()));
-    seeds.push(("window-short".into(), [b"\x04".as_slice(), window_text(&frames[..3]).as_bytes()].concat()));
+    let path: [[f32; 3]; 50] = std::array::from_fn(|t| [0.9, -0.3 + 0.01 * t as f32, 1.1]);
+    seeds.push(("window".into(), [b"\x00".as_slice(), window_text(&frames, None).as_bytes()].concat()));
+    seeds.push(("window-path".into(), [b"\x00".as_slice(), window_text(&frames, Some(&path)).as_bytes()].concat()));
+    seeds.push(("window-short".into(), [b"\x04".as_slice(), window_text(&frames[..3], None).as_bytes()].concat()));
     let data = generate(SyntheticConfig { trials: 2, seed: 3, folds: 2, noise_std: 0.01 });
     for (i, trial) in data.trials.iter().enumerate() {
         let mut short = trial.clone();
@@ -114,9 +118,10 @@ fuzz_target!(init: install_seeds(seeds), |data: &[u8]| {
     match mode % 4 {
         0 => {
             let text = String::from_utf8_lossy(rest);
-            if let Ok(window) = parse_window(&text) {
-                let again = parse_window(&window_text(window.frames())).expect("a written window parses");
-                assert_eq!(again, window);
+            if let Ok(csv) = parse_window(&text) {
+                let written = window_text(csv.window.frames(), csv.end_effector_path.as_ref());
+                let again = parse_window(&written).expect("a written window parses");
+                assert_eq!(again, csv);
             }
         }
         1 => {

@@ -181,8 +181,9 @@ fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
         Err(error) => return reply_of(&Err(error)),
     };
     match request {
-        Request::Frame { timestamp, joints, valid, .. } => {
-            reply_of(&shadow.push(timestamp, &joints, valid).map(Response::Frame).map_err(ProtocolError::Stream))
+        Request::Frame { timestamp, joints, valid, end_effector } => {
+            let pushed = shadow.push_with_end_effector(timestamp, &joints, valid, end_effector);
+            reply_of(&pushed.map(Response::Frame).map_err(ProtocolError::Stream))
         }
         Request::Reset => {
             shadow.reset();

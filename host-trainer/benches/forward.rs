@@ -17,7 +17,7 @@ use criterion::{Criterion, criterion_group};
 use intentmotion_core::linear::{TILE_COLS, TILE_ROWS};
 use intentmotion_core::protocol::{REPLY_CAPACITY, Session};
 use intentmotion_core::stream::StreamConfig;
-use intentmotion_core::{FEATURES, FRAMES_IN, Intention, RolloutScratch, Scratch, Window};
+use intentmotion_core::{EndEffector, FEATURES, FRAMES_IN, Intention, RolloutScratch, Scratch, Window};
 use intentmotion_trainer::import::{ImportedModel, import};
 use intentmotion_trainer::{init, model, pth};
 
@@ -52,7 +52,9 @@ fn bench(c: &mut Criterion) {
         b.iter(|| predictor.rollout(black_box(&window), Intention::Collaborative, None, &mut rollout))
     });
     c.bench_function("core classifier forward", |b| {
-        b.iter(|| classifier.classify(black_box(&window), black_box(Some([0.5, -1.0, 1.0])), &mut scratch))
+        b.iter(|| {
+            classifier.classify(black_box(&window), black_box(EndEffector::at(Some([0.5, -1.0, 1.0]))), &mut scratch)
+        })
     });
 
     // Streaming: one JSON frame line in, then a 10-frame predict command, through the UART session.

@@ -12,8 +12,8 @@
 use std::fmt;
 
 use intentmotion_core::{
-    ClassifierWeights, Element, EndEffectorError, Frame, Intention, JOINTS, PredictorWeights, RolloutScratch, Scratch,
-    Window, WindowError,
+    ClassifierWeights, Element, EndEffector, EndEffectorError, Frame, Intention, JOINTS, PredictorWeights,
+    RolloutScratch, Scratch, Window, WindowError,
 };
 
 use crate::data::{Trial, WindowSpec, Windows, windows};
@@ -258,10 +258,12 @@ fn window(trials: &[Trial], w: &Windows, i: usize) -> Result<Window, EvalError> 
     })
 }
 
-/// The end effector at window `i`'s last input frame: the point a model of the end effector's
-/// frame sees it from.
-fn end_effector(w: &Windows, i: usize) -> Option<[f32; 3]> {
-    w.input_end_effectors().get(i).copied()
+/// The end effector at window `i`'s last input frame (the point a model of the end effector's
+/// frame sees it from) and in each of its input frames (the path a classifier of the gripper's
+/// path reads).
+fn end_effector(w: &Windows, i: usize) -> EndEffector<'_> {
+    let path = w.input_end_effector_path(i).try_into().ok();
+    EndEffector { last: w.input_end_effectors().get(i).copied(), path }
 }
 
 /// `result`, or an error naming window `i`.
@@ -299,7 +301,7 @@ fn evaluate_range<E: Element>(
         }
         let (win, ee) = (window(trials, w, i)?, end_effector(w, i));
         if let Some(p) = models.predictor {
-            let predicted = named(trials, w, i, p.rollout(&win, intention_of(label), ee, &mut scratch))?;
+            let predicted = named(trials, w, i, p.rollout(&win, intention_of(label), ee.last, &mut scratch))?;
             sums.true_intention.add(&predicted, truth, hand);
         }
         if let Some(c) = models.classifier {
@@ -341,7 +343,7 @@ fn trajectory<E: Element>(
     let predicted = match predictor {
         Some(p) => {
             let (win, intention) = (window(trials, w, i)?, intention_of(w.intentions()[i]));
-            let predicted = p.rollout(&win, intention, end_effector(w, i), &mut Box::new(RolloutScratch::new()));
+            let predicted = p.rollout(&win, intention, end_effector(w, i).last, &mut Box::new(RolloutScratch::new()));
             named(trials, w, i, predicted)?.to_vec()
         }
         None => constant_velocity(input, truth.len()),
@@ -379,7 +381,7 @@ mod tests {
         let w = windows(&trials, WindowSpec::EVAL);
         let mut scratch = Box::new(Scratch::new());
         let margin = |c: &ClassifierWeights<f32>, i: usize, s: &mut Scratch| {
-            let logits = c.classify(&window(&trials, &w, i).unwrap(), None, s).unwrap().logits;
+            let logits = c.classify(&window(&trials, &w, i).unwrap(), EndEffector::UNKNOWN, s).unwrap().logits;
             logits[1] - logits[0]
         };
         // Centre the decision on the trial's windows, so that the label changes within it.
@@ -387,11 +389,15 @@ mod tests {
         margins.sort_by(f32::total_cmp);
         classifier.head.logits.bias[1] -= margins[margins.len() / 2];
         let (mut held, mut own) = ([[0usize; 2]; 2], [[0usize; 2]; 2]);
-        let first =
-            classifier.classify(&window(&trials, &w, 0).unwrap(), None, &mut scratch).unwrap().intention.label();
+        let first = classifier
+            .classify(&window(&trials, &w, 0).unwrap(), EndEffector::UNKNOWN, &mut scratch)
+            .unwrap()
+            .intention
+            .label();
         for i in 0..w.len() {
             let label = usize::from(w.intentions()[i]);
-            let class = classifier.classify(&window(&trials, &w, i).unwrap(), None, &mut scratch).unwrap();
+            let class =
+                classifier.classify(&window(&trials, &w, i).unwrap(), EndEffector::UNKNOWN, &mut scratch).unwrap();
             own[label][class.intention.label()] += 1;
             held[label][first] += 1;
         }

@@ -144,12 +144,23 @@ pub fn load_classifier_int8(path: &Path) -> Result<Box<ClassifierWeights<i8>>, L
     parse_classifier(path, &bytes)
 }
 
-/// Reads a window CSV: 50 rows of 27 comma-separated numbers, oldest first; an optional first
-/// row that does not parse as numbers is a header and is skipped; blank lines are ignored.
+/// A window read from CSV, with the end effector of each frame if the rows carried it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindowCsv {
+    /// The 50 frames.
+    pub window: Window,
+    /// `[50][3]`: the end effector in each frame (rows of 30 values), oldest first.
+    pub end_effector_path: Option<[[f32; 3]; FRAMES_IN]>,
+}
+
+/// Reads a window CSV: 50 rows of 27 comma-separated numbers, oldest first, or of 30 (the 27
+/// and the end effector in that frame, x,y,z: the path a classifier of the gripper's path
+/// reads); an optional first row that does not parse as numbers is a header and is skipped;
+/// blank lines are ignored.
 ///
 /// # Errors
 /// The line and problem of the first malformed row, a wrong row count, or a [`WindowError`].
-pub fn load_window(path: &Path) -> Result<Window, LoadError> {
+pub fn load_window(path: &Path) -> Result<WindowCsv, LoadError> {
     let text = std::fs::read_to_string(path).map_err(|error| LoadError::Io { path: path.to_path_buf(), error })?;
     parse_window(&text).map_err(|error| LoadError::Window { path: path.to_path_buf(), error })
 }
@@ -157,10 +168,13 @@ pub fn load_window(path: &Path) -> Result<Window, LoadError> {
 /// Parses window CSV text (see [`load_window`]).
 ///
 /// # Errors
-/// The first malformed line, a wrong row count, or an invalid window.
-pub fn parse_window(text: &str) -> Result<Window, WindowCsvError> {
+/// The first malformed line, rows of another width than the first's, a wrong row count, or an
+/// invalid window.
+pub fn parse_window(text: &str) -> Result<WindowCsv, WindowCsvError> {
     let line_error = |line: usize, message: String| WindowCsvError::Line { line, message };
     let mut values = Vec::with_capacity(FRAMES_IN * FEATURES);
+    let mut path = Vec::with_capacity(FRAMES_IN);
+    let mut width = None;
     let mut rows = 0;
     for (index, line) in text.lines().enumerate() {
         let number = index + 1;
@@ -179,8 +193,14 @@ pub fn parse_window(text: &str) -> Result<Window, WindowCsvError> {
                 return Err(line_error(number, format!("column {}: {bad:?} is not a number", column + 1)));
             }
         };
-        if row.len() != FEATURES {
-            return Err(line_error(number, format!("expected {FEATURES} values, found {}", row.len())));
+        let expected = *width.get_or_insert(if row.len() == FEATURES + 3 { FEATURES + 3 } else { FEATURES });
+        if row.len() != expected {
+            let or = if expected == FEATURES {
+                format!(" (or {} with the end effector)", FEATURES + 3)
+            } else {
+                String::new()
+            };
+            return Err(line_error(number, format!("expected {expected} values{or}, found {}", row.len())));
         }
         if let Some(column) = row.iter().position(|v| !v.is_finite()) {
             return Err(line_error(number, format!("column {}: value is not finite", column + 1)));
@@ -189,10 +209,14 @@ pub fn parse_window(text: &str) -> Result<Window, WindowCsvError> {
         if rows > FRAMES_IN {
             return Err(line_error(number, format!("more than {FRAMES_IN} rows")));
         }
-        values.extend(row);
+        values.extend_from_slice(&row[..FEATURES]);
+        if let [x, y, z] = row[FEATURES..] {
+            path.push([x, y, z]);
+        }
     }
     if rows != FRAMES_IN {
         return Err(line_error(text.lines().count(), format!("expected {FRAMES_IN} rows, found {rows}")));
     }
-    Window::from_flat(&values).map_err(WindowCsvError::Invalid)
+    let window = Window::from_flat(&values).map_err(WindowCsvError::Invalid)?;
+    Ok(WindowCsv { window, end_effector_path: path.try_into().ok() })
 }

@@ -16,7 +16,7 @@
 //! the stream could see: it counts for flips (ideal 0) only.
 
 use intentmotion_core::verdict::VerdictFilter;
-use intentmotion_core::{ClassifierWeights, Element, FRAMES_IN, Intention, Scratch, Window};
+use intentmotion_core::{ClassifierWeights, Element, EndEffector, FRAMES_IN, Intention, Scratch, Window};
 
 use crate::data::Trial;
 
@@ -99,7 +99,8 @@ pub fn raw_verdicts<E: Element>(
         .map(|end| {
             let frames = &trial.frames[end + 1 - FRAMES_IN..=end];
             let window = Window::from_flat(frames.as_flattened()).map_err(|e| (end, e.to_string()))?;
-            let ee = trial.end_effector.get(end).copied();
+            let path = trial.end_effector.get(end + 1 - FRAMES_IN..=end).and_then(|p| p.try_into().ok());
+            let ee = EndEffector { last: trial.end_effector.get(end).copied(), path };
             Ok(classifier.classify(&window, ee, scratch).map_err(|e| (end, e.to_string()))?.intention)
         })
         .collect()

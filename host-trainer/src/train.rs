@@ -14,7 +14,10 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use indicatif::{ProgressBar, ProgressStyle};
-use intentmotion_core::{ClassifierWeights, FEATURES, FRAMES_IN, Horizon, INTENTIONS, InputFrame, PredictorWeights};
+use intentmotion_core::{
+    ClassifierWeights, FEATURES, FRAMES_IN, Frame, GRIPPER_PATH_JOINT, Horizon, INTENTIONS, InputFrame,
+    PredictorWeights,
+};
 use rand::Rng;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -118,6 +121,7 @@ impl TrainConfig {
         let input = match self.input {
             InputFrame::World => "world",
             InputFrame::EndEffector => "end-effector",
+            InputFrame::GripperPath => "gripper-path",
         };
         let head = if classifier {
             format!(
@@ -211,6 +215,8 @@ pub enum TrainError {
     },
     /// A classifier with a one-shot (25-frame) horizon: its head and motion output are 10 frames.
     OneShotClassifier,
+    /// A predictor of [`InputFrame::GripperPath`]: only a classifier reads the gripper's path.
+    GripperPathPredictor,
     /// Fine-tuning a model of another horizon than the run's.
     InitHorizon {
         /// The horizon of the initial weights.
@@ -265,6 +271,10 @@ impl fmt::Display for TrainError {
                 f,
                 "training windows of {FRAMES_IN} + {target} frames for a model that predicts {} frames per forward pass",
                 horizon.frames()
+            ),
+            Self::GripperPathPredictor => f.write_str(
+                "only a classifier reads the gripper's path (--input-frame gripper-path): a predictor would predict \
+                 the gripper in the left wrist's slot",
             ),
             Self::OneShotClassifier => write!(
                 f,
@@ -598,9 +608,11 @@ struct HostBatch {
 }
 
 /// The batch of windows `indices`, each reversed where `reversed` says, moved by its `moves`
-/// entry (`moves` empty: none is moved) and, if `relative`, seen from the end effector at its
-/// last input frame (after the reversal and the move; every joint and the end effector minus
-/// it: a model of [`InputFrame::EndEffector`]).
+/// entry (`moves` empty: none is moved) and, for a model of [`InputFrame::EndEffector`], seen
+/// from the end effector at its last input frame (after the reversal and the move; every joint
+/// and the end effector minus it). For one of [`InputFrame::GripperPath`], the left wrist's slot
+/// of every frame first holds the end effector in that frame (before the reversal and the move:
+/// it moves with the scene), as `core` reads it.
 fn host_batch(
     windows: &Windows,
     indices: &[usize],
@@ -608,7 +620,7 @@ fn host_batch(
     moves: &[FloorMove],
     cfg: &TrainConfig,
 ) -> HostBatch {
-    let relative = cfg.input == InputFrame::EndEffector;
+    let relative = cfg.input != InputFrame::World;
     let (n, target_frames) = (indices.len(), windows.spec().target);
     let mut b = HostBatch {
         inputs: Vec::with_capacity(n * FRAMES_IN * FEATURES),
@@ -622,9 +634,15 @@ fn host_batch(
         EndEffectorFrame::LastTarget => windows.end_effectors(),
         EndEffectorFrame::LastInput => windows.input_end_effectors(),
     };
-    let mut moved = Vec::new();
+    let (mut moved, mut with_path) = (Vec::new(), Vec::new());
     for (k, (&i, &reverse)) in indices.iter().zip(reversed).enumerate() {
         let mut frames = windows.frames(i); // 50 + H frames, reversed as a whole
+        if cfg.input == InputFrame::GripperPath {
+            with_path.clear();
+            with_path.extend_from_slice(frames);
+            write_gripper_path(&mut with_path, windows.end_effector_path(i));
+            frames = &with_path;
+        }
         let last_input = if reverse { windows.reversed_input_end_effectors() } else { windows.input_end_effectors() };
         // `points[1]`, the origin, exists and moves with the window only if `relative`.
         let mut points = [effectors[i], last_input[i]];
@@ -655,6 +673,14 @@ fn host_batch(
         });
     }
     b
+}
+
+/// Writes `path[t]` into the slot of [`GRIPPER_PATH_JOINT`] of `frames[t]`.
+pub fn write_gripper_path(frames: &mut [Frame], path: &[[f32; 3]]) {
+    let slot = 3 * GRIPPER_PATH_JOINT..3 * GRIPPER_PATH_JOINT + 3;
+    for (frame, point) in frames.iter_mut().zip(path) {
+        frame[slot.clone()].copy_from_slice(point);
+    }
 }
 
 /// Cross-entropy weight of each class.
@@ -930,7 +956,7 @@ pub struct Trained<W> {
 /// `order`.
 ///
 /// # Errors
-/// See [`train`] and [`predictor_model`].
+/// [`TrainError::GripperPathPredictor`], or see [`train`] and [`predictor_model`].
 pub fn train_predictor(
     trials: &[crate::data::Trial],
     stride: usize,
@@ -940,6 +966,9 @@ pub fn train_predictor(
     order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<Trained<PredictorWeights<f32>>, TrainError> {
+    if cfg.input == InputFrame::GripperPath {
+        return Err(TrainError::GripperPathPredictor);
+    }
     // The clone shares the parameters (`Var`s are shared handles) and so sees the updates.
     let model = predictor_model(cfg.seed, conditioned, cfg.horizon, cfg.blocks, init)?;
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::train(cfg.horizon) });
@@ -1012,6 +1041,38 @@ mod tests {
             // The window's own end effector, seen from itself, is the origin.
             assert_eq!(&relative.end_effector[3 * k..3 * k + 3], &[0.0; 3]);
         }
+    }
+
+    /// A classifier of the gripper's path gets the batch of the end effector's frame with the left
+    /// wrist's slot of every frame, input and target, holding the end effector in that frame
+    /// (seen from the origin too), the input as `core` reads it.
+    #[test]
+    fn a_gripper_path_batch_holds_the_end_effector_in_the_left_wrists_slot() {
+        let mut trials = generate(SyntheticConfig { trials: 1, ..SyntheticConfig::default() }).trials;
+        for (t, e) in trials[0].end_effector.iter_mut().enumerate() {
+            e[1] -= 0.02 * t as f32; // a gripper that moves
+        }
+        let windows = crate::data::windows(&trials, WindowSpec::TRAIN);
+        let (indices, reversed) = ([3usize, 11], [false, false]);
+        let relative = host_batch(&windows, &indices, &reversed, &[], &seen(EndEffectorFrame::LastInput, true));
+        let cfg = TrainConfig { input: InputFrame::GripperPath, ..seen(EndEffectorFrame::LastInput, true) };
+        let path = host_batch(&windows, &indices, &reversed, &[], &cfg);
+        let slot = 3 * GRIPPER_PATH_JOINT..3 * GRIPPER_PATH_JOINT + 3;
+        let frames = |values: &[f32]| values.chunks_exact(FEATURES).map(<[f32]>::to_vec).collect::<Vec<_>>();
+        for (batch, (a, b)) in
+            [(relative.inputs, path.inputs), (relative.targets, path.targets)].into_iter().enumerate()
+        {
+            let (a, b) = (frames(&a), frames(&b));
+            let per_window = a.len() / indices.len();
+            for (n, (a, b)) in a.iter().zip(&b).enumerate() {
+                let (k, t) = (n / per_window, n % per_window + if batch == 0 { 0 } else { FRAMES_IN });
+                let (i, origin) = (indices[k], windows.input_end_effectors()[indices[k]]);
+                let ee = windows.end_effector_path(i)[t];
+                assert_eq!(&b[slot.clone()], &[ee[0] - origin[0], ee[1] - origin[1], ee[2] - origin[2]], "{batch} {n}");
+                assert_eq!((&a[..slot.start], &a[slot.end..]), (&b[..slot.start], &b[slot.end..]), "the other joints");
+            }
+        }
+        assert_eq!(relative.end_effector, path.end_effector);
     }
 
     /// A window reversed in time is seen from the end effector of its new last input frame, the

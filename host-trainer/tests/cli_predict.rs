@@ -75,7 +75,7 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
     let mut short = rows.clone();
     short[2].pop();
     let cases: [(&str, String, &str); 5] = [
-        ("columns", window_csv(&short), "line 4: expected 27 values, found 26"),
+        ("columns", window_csv(&short), "line 4: expected 27 values (or 30 with the end effector), found 26"),
         ("rows", window_csv(&rows[..49]), "expected 50 rows, found 49"),
         ("text", window_csv(&rows).replacen("0.0", "zero", 1), "is not a number"),
         ("nan", window_csv(&rows).replacen("0.0", "NaN", 1), "not finite"),
@@ -114,6 +114,42 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
         &intentmotion(&["predict", "--weights", path(&bad), "--window", path(&w), "--intention", "0"]),
         "checksum mismatch",
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A classifier of the gripper's path (`train --input-frame gripper-path`) reads the end effector
+/// of every frame from a window CSV of 30 values per row, and says so when given 27; a predictor
+/// refuses to be trained so.
+#[test]
+fn a_gripper_path_classifier_reads_the_end_effector_from_the_window_rows() {
+    let dir = temp_dir("gripper");
+    let (c, w, w30) = (dir.join("c.imw"), dir.join("w.csv"), dir.join("w30.csv"));
+    let train = |kind: &[&str], out: &Path| {
+        let mut args = vec!["train", "--synthetic", "--iters", "2", "--blocks", "1", "--quiet", "--input-frame"];
+        args.extend_from_slice(&["gripper-path", "-o", path(out)]);
+        args.extend_from_slice(kind);
+        intentmotion(&args)
+    };
+    let out = train(&["--classifier"], &c);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_fails_with(&train(&[], &dir.join("p.imw")), "only a classifier reads the gripper's path");
+    let rows = walking_window();
+    std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
+    let with_path: Vec<Vec<f64>> =
+        rows.iter().enumerate().map(|(t, r)| [&r[..], &[0.9, -0.3 + 0.01 * t as f64, 1.1]].concat()).collect();
+    std::fs::write(&w30, window_csv(&with_path)).unwrap_or_else(|e| panic!("{e}"));
+    assert_fails_with(
+        &intentmotion(&["classify", "--weights", path(&c), "--window", path(&w), "--end-effector", "0.9,-0.3,1.1"]),
+        "a window CSV of 30 values per row",
+    );
+    let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let logits = |out: &Output| String::from_utf8_lossy(&out.stdout).lines().next().map(str::to_string);
+    // The path is read: another path, another answer.
+    let other: Vec<Vec<f64>> = with_path.iter().map(|r| [&r[..27], &[0.9, -0.3, 1.6]].concat()).collect();
+    std::fs::write(&w30, window_csv(&other)).unwrap_or_else(|e| panic!("{e}"));
+    let moved = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30)]);
+    assert!(moved.status.success() && logits(&moved) != logits(&out), "{:?} {:?}", logits(&moved), logits(&out));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -4,8 +4,8 @@
 
 use candle_core::{Device, Tensor, Var};
 use intentmotion_core::{
-    ClassifierWeights, FEATURES, FRAMES_IN, Horizon, InputFrame, Intention, PredictorWeights, RolloutScratch, Scratch,
-    Window,
+    ClassifierWeights, EndEffector, FEATURES, FRAMES_IN, Horizon, InputFrame, Intention, PredictorWeights,
+    RolloutScratch, Scratch, Window,
 };
 use intentmotion_trainer::augment::Augment;
 use intentmotion_trainer::data::{SyntheticConfig, Trial, WindowSpec, generate, windows};
@@ -139,7 +139,7 @@ fn check_classifier_forward(depth: usize) {
     let mut scratch = Box::new(Scratch::new());
     let (mut core_logits, mut core_motion) = (Vec::new(), Vec::new());
     for w in &inputs {
-        let (class, frames) = weights.classify_with_motion(w, None, &mut scratch).unwrap();
+        let (class, frames) = weights.classify_with_motion(w, EndEffector::UNKNOWN, &mut scratch).unwrap();
         core_logits.extend(class.logits);
         core_motion.extend(frames.as_flattened());
     }

@@ -83,6 +83,7 @@ impl ProtocolError {
             Self::Stream(StreamError::InvalidMask { .. }) => "bad_mask",
             Self::Stream(StreamError::Invalid(_)) => "invalid_window",
             Self::EndEffector(EndEffectorError::NoEndEffector) => "no_end_effector",
+            Self::EndEffector(EndEffectorError::NoEndEffectorPath) => "no_end_effector_path",
             Self::EndEffector(EndEffectorError::BadEndEffector { .. }) => "bad_end_effector",
         }
     }
@@ -123,6 +124,9 @@ impl fmt::Display for ProtocolError {
             Self::EndEffector(EndEffectorError::NoEndEffector) => {
                 f.write_str("the model sees the window from the end effector: send \"ee\":[x,y,z] with each frame")
             }
+            Self::EndEffector(EndEffectorError::NoEndEffectorPath) => f.write_str(
+                "the model reads the end effector's path: send \"ee\":[x,y,z] with every frame of the window",
+            ),
             Self::EndEffector(error) => fmt::Display::fmt(error, f),
         }
     }

@@ -10,7 +10,7 @@
 //!
 //! | request line | meaning | reply line |
 //! |---|---|---|
-//! | `{"t":1234,"joints":[x0,y0,z0,…,x8,y8,z8],"valid":511,"ee":[x,y,z]}` | one tracker frame: `t` ms (u64, strictly increasing), 27 numbers in metres (`3 * joint + axis`, joints as in [`JOINT_NAMES`](crate::JOINT_NAMES)), `valid` optional bit mask of tracked joints (default 511 = all), `ee` optional: the robot's end effector in this frame (metres, the joints' frame, within ±20 m), which a model of [`InputFrame::EndEffector`](crate::InputFrame) sees the window from (only the last frame's counts: a frame without it forgets it) | `{"ok":"frame","have":37,"valid":511}`: usable frames (50 = ready) and the joints accepted as observed |
+//! | `{"t":1234,"joints":[x0,y0,z0,…,x8,y8,z8],"valid":511,"ee":[x,y,z]}` | one tracker frame: `t` ms (u64, strictly increasing), 27 numbers in metres (`3 * joint + axis`, joints as in [`JOINT_NAMES`](crate::JOINT_NAMES)), `valid` optional bit mask of tracked joints (default 511 = all), `ee` optional: the robot's end effector in this frame (metres, the joints' frame, within ±20 m), which a model of [`InputFrame::EndEffector`](crate::InputFrame) sees the window from (only the last frame's counts: a frame without it forgets it); a classifier of [`InputFrame::GripperPath`](crate::InputFrame) reads it in every frame of the window (held over up to 5 frames without it, like a joint) | `{"ok":"frame","have":37,"valid":511}`: usable frames (50 = ready) and the joints accepted as observed |
 //! | `{"cmd":"predict","intention":0}` | next 10 frames for intention 0 (collaborative) or 1 | `{"prediction":[[27 numbers] × 10],"intention":0}` |
 //! | `{"cmd":"predict","intention":1,"frames":25}` | 25 frames (`frames`: 10 or 25, default 10): one forward of a one-shot predictor, a 3-step rollout of a 10-frame one | `{"prediction":[[…] × 25],"intention":1}` |
 //! | `{"cmd":"predict","frames":25,"select":64,"horizons":[5,10,15,20,25],"decimals":3}` | compact reply options of any predict command, each optional: `select` a joint mask (1..=511, default 511) of the joints written, `horizons` the predicted frame numbers written (strictly increasing, 1..=`frames`; default all), `decimals` fixed decimals 0..=6 for every number (default: shortest round trip), `unit` `"m"` (default) or `"mm"` (millimetres: the value × 1000, with 0 decimals unless `decimals` is given) | `{"prediction":[[0.412,-0.118,1.093],…],"intention":1}`: per frame (the 5th, 10th, …) x, y, z of each selected joint in joint order (here the right wrist), 3 decimals; with `"unit":"mm"` and no `decimals`: `[[412,-118,1093],…]` |
@@ -49,6 +49,7 @@
 //! | `out_of_order` | `t` not after the last accepted frame |
 //! | `not_ready` | a command before 50 usable frames |
 //! | `no_end_effector` | a command that runs a classifier of the end effector's frame (`classify`, a `predict` without `intention`) when the last frame carried no `ee` |
+//! | `no_end_effector_path` | a command that runs a classifier of the gripper's path when a frame of the window carried no `ee` and was not bridged (more than 5 in a row without it, or fewer than 50 since) |
 //! | `bad_checksum` | a line's `*hhhhhhhh` is not the CRC-32 of the bytes before it |
 //!
 //! Blank lines are skipped without a reply (keep-alives).

@@ -7,7 +7,7 @@ use crate::predictor::RolloutScratch;
 use crate::stream::{FrameStream, StreamConfig};
 use crate::verdict::VerdictFilter;
 use crate::weights::{ClassifierWeights, PredictorWeights};
-use crate::window::{Intention, Window};
+use crate::window::{EndEffector, Intention, Window};
 
 /// A [`FrameStream`] plus the models and working memory to answer requests (about 36 KB, most
 /// of it a [`RolloutScratch`]: place it in a `static` on a microcontroller). A command reads the
@@ -28,9 +28,6 @@ pub struct Session<'w, P: Element, C: Element> {
     /// The hysteresis between the classifier's verdicts and that intention (`StreamConfig`'s
     /// intention hold).
     filter: VerdictFilter,
-    /// The robot's end effector sent with the last accepted frame (`"ee"`), the point a model of
-    /// [`InputFrame::EndEffector`](crate::InputFrame) sees the window from.
-    end_effector: Option<[f32; 3]>,
 }
 
 impl<'w, P: Element, C: Element> Session<'w, P, C> {
@@ -49,7 +46,6 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             classifier_every: 1,
             verdict: None,
             filter: VerdictFilter::new(config.intention_hold()),
-            end_effector: None,
         }
     }
 
@@ -98,9 +94,10 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     pub fn execute(&mut self, request: Request) -> Result<Response<'_>, ProtocolError> {
         match request {
             Request::Frame { timestamp, joints, valid, end_effector } => {
-                let pushed = self.stream.push(timestamp, &joints, valid)?;
-                // Only the last frame's end effector counts: a frame without one forgets it.
-                self.end_effector = end_effector;
+                // The stream keeps the end effector per frame: the last frame's is the point a
+                // model of `InputFrame::EndEffector` sees the window from (a frame without one
+                // forgets it), the path over the window is what one of `GripperPath` reads.
+                let pushed = self.stream.push_with_end_effector(timestamp, &joints, valid, end_effector)?;
                 // A verdict ages with every accepted frame and is forgotten when the window empties.
                 self.verdict = self
                     .verdict
@@ -113,24 +110,15 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
             }
             Request::Query(query) => {
                 // The stream's own window, borrowed: a copy would put 5.4 KB more on the stack.
-                let Self {
-                    predictor,
-                    classifier,
-                    stream,
-                    scratch,
-                    prediction,
-                    classifier_every,
-                    verdict,
-                    filter,
-                    end_effector,
-                } = self;
+                let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict, filter } =
+                    self;
                 let window = stream.ready_window()?;
+                let end_effector = EndEffector { last: stream.last_end_effector(), path: stream.end_effector_path() };
                 let work = Work { scratch, prediction, verdict, filter };
-                work.answer((*predictor, *classifier, *classifier_every), query, window, *end_effector)
+                work.answer((*predictor, *classifier, *classifier_every), query, window, end_effector)
             }
             Request::Reset => {
                 self.stream.reset();
-                self.end_effector = None;
                 self.verdict = None;
                 self.filter.reset();
                 Ok(Response::Reset)
@@ -149,18 +137,18 @@ struct Work<'s> {
 }
 
 impl<'s> Work<'s> {
-    /// Answers `query` on `window` (and the last frame's `end_effector`) with `models`: the
-    /// predictor, the classifier and the session's `classifier_every`.
+    /// Answers `query` on `window` (and what the stream knows of the `end_effector`) with
+    /// `models`: the predictor, the classifier and the session's `classifier_every`.
     ///
     /// # Errors
     /// [`ProtocolError::EndEffector`] when a model that runs needs the end effector and the last
-    /// frame carried none.
+    /// frame carried none, or its path and the window's frames did not all carry one.
     fn answer<P: Element, C: Element>(
         self,
         models: (&PredictorWeights<P>, &ClassifierWeights<C>, u8),
         query: Query,
         window: &Window,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
     ) -> Result<Response<'s>, ProtocolError> {
         let (predictor, classifier, every) = models;
         let Self { scratch, prediction, verdict, filter } = self;
@@ -189,9 +177,9 @@ impl<'s> Work<'s> {
             }
         };
         if rollout {
-            *prediction = predictor.rollout(window, intention, end_effector, scratch)?;
+            *prediction = predictor.rollout(window, intention, end_effector.last, scratch)?;
         } else {
-            let next = predictor.forward(window, intention, end_effector, &mut scratch.forward)?;
+            let next = predictor.forward(window, intention, end_effector.last, &mut scratch.forward)?;
             for (dst, src) in prediction.iter_mut().zip(&next) {
                 *dst = *src;
             }
@@ -346,7 +334,7 @@ mod tests {
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":0,"frames":25}"#));
         assert_eq!((bits(&got), label), (bits(&rollout), 0));
 
-        let class = c.classify(&window, None, &mut scratch.forward).unwrap();
+        let class = c.classify(&window, EndEffector::UNKNOWN, &mut scratch.forward).unwrap();
         assert_eq!(class.intention, Intention::NonCollaborative);
         let next = p.forward(&window, class.intention, None, &mut scratch.forward).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#));
@@ -511,16 +499,59 @@ mod tests {
         let with_ee = frame_line(33 * 50, &frame(50)).replace('}', r#","ee":[0.5,-1.25,1]}"#);
         reply(&mut session, &with_ee);
         let window = session.stream().window().unwrap_or(window);
-        let class = models.classifier.classify(&window, Some(ee), &mut scratch).unwrap();
+        let class = models.classifier.classify(&window, EndEffector::at(Some(ee)), &mut scratch).unwrap();
         let mut world = (*models.classifier).clone();
         world.backbone.input = crate::InputFrame::World;
-        assert_ne!(class.logits, world.classify(&window, None, &mut scratch).unwrap().logits, "the origin counts");
+        assert_ne!(
+            class.logits,
+            world.classify(&window, EndEffector::UNKNOWN, &mut scratch).unwrap().logits,
+            "the origin counts"
+        );
         let (label, [l0, l1]) = (class.intention.label(), class.logits);
         let expected = format!("{{\"intention\":{label},\"logits\":[{l0:?},{l1:?}]}}\n");
         assert_eq!(reply(&mut session, r#"{"cmd":"classify"}"#), expected);
 
         reply(&mut session, &frame_line(33 * 51, &frame(51)));
         assert!(reply(&mut session, r#"{"cmd":"classify"}"#).starts_with(r#"{"error":"no_end_effector","#));
+    }
+
+    /// A classifier of the gripper's path reads the end effector of every frame of the window
+    /// (the stream's, bridged like a joint), and refuses a window where it was lost too long.
+    #[test]
+    fn a_gripper_path_classifier_reads_the_end_effector_of_every_frame() {
+        let mut models = models();
+        models.classifier.backbone.input = crate::InputFrame::GripperPath;
+        models.classifier.head.logits.matrix.weight = core::array::from_fn(|i| [(i % 3) as f32 * 0.1, -0.05]);
+        let mut session = Box::new(Session::new(&*models.predictor, &*models.classifier, StreamConfig::DEFAULT));
+        let ee_line = |k: usize| {
+            let ee = format!(r#","ee":[{},-1.25,1]}}"#, 0.5 + 0.01 * k as f32);
+            frame_line(33 * k as u64, &frame(k)).replace('}', &ee)
+        };
+        for k in 0..FRAMES_IN {
+            reply(&mut session, &ee_line(k));
+        }
+        let mut scratch = Box::new(crate::Scratch::new());
+        let expected = |session: &TestSession<'_>, scratch: &mut crate::Scratch| {
+            let (stream, window) = (session.stream(), session.stream().window().unwrap());
+            let path = stream.end_effector_path().unwrap();
+            assert_eq!(path[FRAMES_IN - 1], [0.5 + 0.01 * 49.0, -1.25, 1.0]);
+            let class = models.classifier.classify(&window, EndEffector::path(path), scratch).unwrap();
+            let (label, [l0, l1]) = (class.intention.label(), class.logits);
+            format!("{{\"intention\":{label},\"logits\":[{l0:?},{l1:?}]}}\n")
+        };
+        let want = expected(&session, &mut scratch);
+        assert_eq!(reply(&mut session, r#"{"cmd":"classify"}"#), want);
+        // Five frames without it are held, the sixth is not.
+        for k in FRAMES_IN..FRAMES_IN + 5 {
+            reply(&mut session, &frame_line(33 * k as u64, &frame(k)));
+        }
+        let want = expected(&session, &mut scratch);
+        assert_eq!(reply(&mut session, r#"{"cmd":"classify"}"#), want);
+        reply(&mut session, &frame_line(33 * 55, &frame(55)));
+        for line in [r#"{"cmd":"classify"}"#, r#"{"cmd":"predict"}"#] {
+            assert!(reply(&mut session, line).starts_with(r#"{"error":"no_end_effector_path","#), "{line}");
+        }
+        assert!(reply(&mut session, r#"{"cmd":"predict","intention":0}"#).starts_with(r#"{"prediction":"#));
     }
 
     /// A predictor of the end effector's frame predicts from the point the last frame sent, and

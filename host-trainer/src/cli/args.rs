@@ -152,9 +152,11 @@ pub struct RecipeArgs {
     /// validated on 8, README; 0, the trained bias, for `paper` and `simlpe`).
     #[arg(long, value_name = "LOGIT")]
     pub intention_offset: Option<f32>,
-    /// The frame the model sees each window in: `world` (the tracker's, the paper's) or
+    /// The frame the model sees each window in: `world` (the tracker's, the paper's),
     /// `end-effector` (every joint minus the end effector at the window's last frame; the robot
-    /// then sends its end effector with the frames). Default: the recipe's (`intentmotion`:
+    /// then sends its end effector with the frames) or, for a classifier, `gripper-path` (the
+    /// same, with the end effector's path over the window in the left wrist's slot; the robot
+    /// sends its end effector with every frame). Default: the recipe's (`intentmotion`:
     /// `end-effector` for the classifier, `world` for the predictor, each chosen by
     /// cross-validation, README; `world` for `paper` and `simlpe`).
     #[arg(long, value_enum)]
@@ -308,6 +310,7 @@ pub enum LossTerm {
 pub enum FrameArg {
     World,
     EndEffector,
+    GripperPath,
 }
 
 /// `--end-effector`.
@@ -357,7 +360,21 @@ pub fn parse_point(s: &str) -> Result<[f32; 3], String> {
 /// A model's `error` on a window, naming its weight `file` and the flag that gives the end
 /// effector.
 pub fn end_effector_error(file: &std::path::Path, error: intentmotion_core::EndEffectorError) -> String {
-    format!("{}: {error} (--end-effector X,Y,Z)", file.display())
+    let give = match error {
+        intentmotion_core::EndEffectorError::NoEndEffectorPath => "a window CSV of 30 values per row",
+        _ => "--end-effector X,Y,Z",
+    };
+    format!("{}: {error} ({give})", file.display())
+}
+
+/// What `predict` and `classify` know of the end effector: `--end-effector` (or else the last row's
+/// of a window CSV that carries it), and the path of such a window.
+pub fn end_effector_of(
+    csv: &intentmotion_trainer::model_file::WindowCsv,
+    given: Option<[f32; 3]>,
+) -> intentmotion_core::EndEffector<'_> {
+    let path = csv.end_effector_path.as_ref();
+    intentmotion_core::EndEffector { last: given.or_else(|| path.and_then(|p| p.last().copied())), path }
 }
 
 /// `--hand`: a joint index `0..9`.
@@ -422,6 +439,7 @@ impl RecipeArgs {
                 None => self.recipe.input(self.classifier),
                 Some(FrameArg::World) => InputFrame::World,
                 Some(FrameArg::EndEffector) => InputFrame::EndEffector,
+                Some(FrameArg::GripperPath) => InputFrame::GripperPath,
             },
             threads: self.threads,
             horizon: self.horizon.unwrap_or(Horizon::Rollout),
@@ -532,6 +550,8 @@ mod tests {
         let world = recipe(&["--classifier", "--input-frame", "world"]);
         assert_eq!(world.config().input, InputFrame::World);
         assert_eq!(recipe(&["--input-frame", "end-effector"]).config().input, InputFrame::EndEffector);
+        let path = recipe(&["--classifier", "--input-frame", "gripper-path"]);
+        assert_eq!(path.config().input, InputFrame::GripperPath);
         // the cross-entropy's target is the label unless asked; `--losses none` leaves the classifier its
         // cross-entropy alone
         assert_eq!(recipe(&["--classifier"]).config().class_target, ClassTarget::Mode);

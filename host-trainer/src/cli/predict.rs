@@ -10,7 +10,7 @@ use intentmotion_core::{ClassifierWeights, Frame, Intention, RolloutScratch, Scr
 use intentmotion_trainer::model_file::{load_classifier, load_predictor, load_window};
 
 use super::CliResult;
-use super::args::end_effector_error;
+use super::args::{end_effector_error, end_effector_of};
 use super::output::join;
 
 /// The arguments of `predict`.
@@ -91,21 +91,21 @@ impl IntentionSource {
 pub fn run(args: &Args) -> CliResult {
     let predictor = load_predictor(&args.weights)?;
     let source = IntentionSource::of(args, predictor.conditioned)?;
-    let window = load_window(&args.window)?;
+    let csv = load_window(&args.window)?;
+    let (window, ee) = (csv.window.clone(), end_effector_of(&csv, args.end_effector));
     let rollout = args.frames == 25;
-    let ee = args.end_effector;
     // A model that sees the window from the end effector needs --end-effector: checked here, where
     // the error can name its file.
-    predictor.backbone.origin(ee).map_err(|e| end_effector_error(&args.weights, e))?;
+    predictor.backbone.origin(ee.last).map_err(|e| end_effector_error(&args.weights, e))?;
     if let (IntentionSource::Classifier(classifier), Some(path)) = (&source, &args.classifier) {
-        classifier.backbone.origin(ee).map_err(|e| end_effector_error(path, e))?;
+        classifier.classify(&window, ee, &mut Box::new(Scratch::new())).map_err(|e| end_effector_error(path, e))?;
     }
     let rows: Vec<Frame> = match (source, rollout) {
         (IntentionSource::Given(intention), true) => {
-            predictor.rollout(&window, intention, ee, &mut Box::new(RolloutScratch::new()))?.to_vec()
+            predictor.rollout(&window, intention, ee.last, &mut Box::new(RolloutScratch::new()))?.to_vec()
         }
         (IntentionSource::Given(intention), false) => {
-            predictor.forward(&window, intention, ee, &mut Box::new(Scratch::new()))?.to_vec()
+            predictor.forward(&window, intention, ee.last, &mut Box::new(Scratch::new()))?.to_vec()
         }
         (IntentionSource::Classifier(classifier), true) => {
             let scratch = &mut Box::new(RolloutScratch::new());
@@ -119,7 +119,7 @@ pub fn run(args: &Args) -> CliResult {
             let mut scratch = Box::new(Scratch::new());
             let intention = classifier.classify(&window, ee, &mut scratch)?.intention;
             eprintln!("intention chosen by the classifier: {}", intention.label());
-            predictor.forward(&window, intention, ee, &mut scratch)?.to_vec()
+            predictor.forward(&window, intention, ee.last, &mut scratch)?.to_vec()
         }
     };
     let mut out = std::io::stdout().lock();

@@ -77,6 +77,8 @@ pub struct Windows {
     spec: WindowSpec,
     /// All trials' frames, concatenated.
     frames: Vec<Frame>,
+    /// All trials' end effector per frame, concatenated, aligned with `frames`.
+    end_effector_frames: Vec<[f32; 3]>,
     /// Per window: offset of its first frame in `frames`.
     offset: Vec<usize>,
     end_effector: Vec<[f32; 3]>,
@@ -113,6 +115,7 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
     let mut w = Windows {
         spec,
         frames: Vec::with_capacity(trials.iter().map(len).sum()),
+        end_effector_frames: Vec::with_capacity(trials.iter().map(len).sum()),
         offset: Vec::with_capacity(n),
         end_effector: Vec::with_capacity(n),
         input_end_effector: Vec::with_capacity(n),
@@ -126,6 +129,7 @@ pub fn windows(trials: &[Trial], spec: WindowSpec) -> Windows {
     for (index, trial) in trials.iter().enumerate() {
         let (base, count) = (w.frames.len(), spec.count(len(trial)));
         w.frames.extend_from_slice(&trial.frames[..len(trial)]);
+        w.end_effector_frames.extend_from_slice(&trial.end_effector[..len(trial)]);
         if count == 0 {
             w.short_trials += 1;
         }
@@ -199,6 +203,19 @@ impl Windows {
     /// The target frames of window `i` (`spec.target` frames). Panics if `i >= len()`.
     pub fn target(&self, i: usize) -> &[Frame] {
         &self.frames(i)[self.spec.input..]
+    }
+
+    /// The end effector in each frame of window `i` (`spec.span()` points, aligned with
+    /// [`Windows::frames`]). Panics if `i >= len()`.
+    pub fn end_effector_path(&self, i: usize) -> &[[f32; 3]] {
+        &self.end_effector_frames[self.offset[i]..self.offset[i] + self.spec.span()]
+    }
+
+    /// The end effector in each input frame of window `i` (`spec.input` points): the gripper's
+    /// path a model of [`InputFrame::GripperPath`](intentmotion_core::InputFrame) reads. Panics if
+    /// `i >= len()`.
+    pub fn input_end_effector_path(&self, i: usize) -> &[[f32; 3]] {
+        &self.end_effector_path(i)[..self.spec.input]
     }
 
     /// Copies the windows `indices` (in that order) into flat buffers. Panics on an index
