@@ -22,7 +22,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::PathBuf;
 
-use intentmotion::protocol::LINE_CAPACITY;
+use intentmotion::protocol::{LINE_CAPACITY, ProtocolError};
 use intentmotion::stream::{ALL_JOINTS, StreamConfig};
 use intentmotion::{
     CLASSIFIER, Classification, EndEffector, FEATURES, FRAMES_IN, Frame, Intention, JOINTS, PREDICTOR, PREDICTOR_CRC32,
@@ -165,6 +165,9 @@ fn write_cases(src: &mut String) -> BuildResult {
     for (name, motion, seed) in cases {
         let window = window_of(motion, seed)?;
         let ee = case_end_effector(seed);
+        // A gripper held still over the window: the path a classifier of the gripper's path reads.
+        let path = [ee; FRAMES_IN];
+        let known = EndEffector { last: Some(ee), path: Some(&path) };
         write!(src, "Case {{ name: {name:?}, window: &")?;
         frames(src, window.frames())?;
         src.push_str(", end_effector: ");
@@ -182,11 +185,11 @@ fn write_cases(src: &mut String) -> BuildResult {
             frames(src, &PREDICTOR.rollout(&window, intention, Some(ee), &mut scratch)?)?;
             src.push(',');
         }
-        let class = CLASSIFIER.classify(&window, EndEffector::at(Some(ee)), &mut intentmotion::Scratch::new())?;
+        let class = CLASSIFIER.classify(&window, known, &mut intentmotion::Scratch::new())?;
         src.push_str("], logits: ");
         bits(src, &class.logits)?;
         write!(src, ", class: {}, pipeline: &", class.intention.label())?;
-        let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, EndEffector::at(Some(ee)), &mut scratch)?;
+        let labelled = CLASSIFIER.rollout_with(&PREDICTOR, &window, known, &mut scratch)?;
         frames(src, &labelled.frames)?;
         src.push_str(", pipeline_logits: [");
         for step in &labelled.steps {
@@ -221,6 +224,8 @@ struct Scenario {
     last_t: u64,
     /// The slots since the last reset as the drop-out policy must fill them (held values in).
     held: Vec<Frame>,
+    /// The end effector of those slots, held likewise (good frames carry it from the first on).
+    held_ee: Vec<[f32; 3]>,
     /// Whether good frames carry the robot's end effector (`"ee"`, [`stream_end_effector`]).
     with_ee: bool,
 }
@@ -275,10 +280,14 @@ impl Scenario {
         for &joint in implausible {
             sent[3 * joint + 2] = 25.0;
         }
+        let last_ee = self.held_ee.last().copied();
         for _ in 0..skipped {
             self.held.push(last.ok_or("a skipped frame needs an earlier frame")?);
+            self.held_ee.push(last_ee.ok_or("a skipped frame needs an earlier end effector")?);
         }
         self.held.push(filled);
+        let ee = if self.with_ee { Some(stream_end_effector(k)) } else { last_ee };
+        self.held_ee.push(ee.ok_or("a frame without its end effector needs an earlier one")?);
         self.slots += skipped + 1;
         self.last_t = t;
         let valid_field = if valid == ALL_JOINTS { String::new() } else { format!(",\"valid\":{valid}") };
@@ -308,6 +317,7 @@ fn write_stream(src: &mut String) -> BuildResult {
         slots: 0,
         last_t: 0,
         held: Vec::new(),
+        held_ee: Vec::new(),
         with_ee: true,
     };
     let mut noise = Noise(7);
@@ -326,7 +336,7 @@ fn write_stream(src: &mut String) -> BuildResult {
         s.line(&line, &format!("frame {k}, right wrist lost"), &format!("Expect::Reply({reply:?})"))?;
     }
     s.line("{\"cmd\":\"reset\"}", "reset", "Expect::Reply(\"{\\\"ok\\\":\\\"reset\\\"}\\n\")")?;
-    (s.slots, s.held) = (0, Vec::new());
+    (s.slots, s.held, s.held_ee) = (0, Vec::new(), Vec::new());
 
     // The walk the predictions are checked on, with every kind of bad line in between.
     let good = |k: usize, s: &mut Scenario, noise: &mut Noise| s.frame(k, walk(k, noise), &[], &[], 0);
@@ -399,27 +409,32 @@ fn write_stream(src: &mut String) -> BuildResult {
         write!(want, ", intention: {} }}", intention.label())?;
         s.line(line, label, &want)
     };
-    // The robot's end effector, sent with the last frame.
+    // The robot's end effector, sent with every frame: the last frame's, and its path.
     let ee = Some(stream_end_effector(69));
+    let path: [[f32; 3]; FRAMES_IN] = s.held_ee[s.held_ee.len() - FRAMES_IN..].try_into()?;
     let next = PREDICTOR.forward(&window, Intention::Collaborative, ee, &mut intentmotion::Scratch::new())?;
     expect(&mut s, "{\"cmd\":\"predict\",\"intention\":0}", "predict, intention 0", &next, Intention::Collaborative)?;
     let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, ee, &mut scratch)?;
     let line = "{\"frames\":25,\"cmd\":\"predict\",\"intention\":1}";
     expect(&mut s, line, "predict 25 frames, intention 1", &rollout, Intention::NonCollaborative)?;
-    let class = CLASSIFIER.classify(&window, EndEffector::at(ee), &mut intentmotion::Scratch::new())?;
+    let known = EndEffector { last: ee, path: Some(&path) };
+    let class = CLASSIFIER.classify(&window, known, &mut intentmotion::Scratch::new())?;
     let pipeline = PREDICTOR.rollout(&window, class.intention, ee, &mut scratch)?;
     let line = "{\"cmd\":\"predict\",\"frames\":25}";
     expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
     s.line("{\"cmd\":\"classify\"}", "classify", &expect_classification(&class)?)?;
 
     // A frame without its end effector: a classifier that sees the window from it cannot
-    // classify until a frame brings one again; one of the world frame does not need it.
+    // classify until a frame brings one again; one of the gripper's path reads the held path;
+    // one of the world frame does not need it.
     s.with_ee = false;
     good(70, &mut s, &mut noise)?;
     let window = Window::new(s.held[s.held.len() - FRAMES_IN..].try_into()?)?;
-    let want = match CLASSIFIER.classify(&window, EndEffector::UNKNOWN, &mut intentmotion::Scratch::new()) {
+    let path: [[f32; 3]; FRAMES_IN] = s.held_ee[s.held_ee.len() - FRAMES_IN..].try_into()?;
+    let held = EndEffector { last: None, path: Some(&path) };
+    let want = match CLASSIFIER.classify(&window, held, &mut intentmotion::Scratch::new()) {
         Ok(class) => expect_classification(&class)?,
-        Err(_) => String::from("Expect::Error(\"no_end_effector\")"),
+        Err(error) => format!("Expect::Error({:?})", ProtocolError::EndEffector(error).code()),
     };
     s.line("{\"cmd\":\"classify\"}", "classify after a frame without its end effector", &want)?;
     s.with_ee = true;

@@ -29,13 +29,13 @@
 //! multiply-adds per forward. Only the rounding differs from the reference order (the parity
 //! tests bound it against the float64 reference).
 
-use crate::dct::{DC_ROW_SUM, coefficient_of_row, dct_of_folded, fold};
+use crate::dct::{DC_ROW_SUM, coefficient_of_row, dct_of_folded, fold_into};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::error::EndEffectorError;
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
-use crate::weights::{Backbone, GRIPPER_PATH_JOINT, InputFrame};
+use crate::weights::{Backbone, GRIPPER_PATH_COLUMNS, InputFrame};
 use crate::window::{EndEffector, check_values};
 
 /// Caller-owned working memory of one forward pass (21.6 KB; reused, never initialised per call).
@@ -74,7 +74,7 @@ impl Default for Scratch {
 pub(crate) struct Seen<'a> {
     /// The point taken off every joint of every frame (`[0; 3]`: the window as it is).
     pub origin: [f32; 3],
-    /// `[50][3]`: the end effector's path, read in the slot of [`GRIPPER_PATH_JOINT`] instead of
+    /// `[50][3]`: the end effector's path, read in the slot of [`GRIPPER_PATH_JOINT`](crate::GRIPPER_PATH_JOINT) instead of
     /// the window's own joint ([`InputFrame::GripperPath`]; `None`: the window's joint).
     pub path: Option<&'a [[f32; 3]; FRAMES_IN]>,
 }
@@ -89,7 +89,8 @@ impl Seen<'_> {
 impl<E: Element> Backbone<E> {
     /// The point this backbone sees its windows from: `[0; 3]` in the world frame, the robot's
     /// end effector at the window's last frame in [`InputFrame::EndEffector`] (and in
-    /// [`InputFrame::GripperPath`], whose path only a classifier reads: see [`Backbone::seen`]).
+    /// [`InputFrame::GripperPath`], whose path only a classifier reads: see
+    /// [`ClassifierWeights::classify`](crate::ClassifierWeights::classify)).
     ///
     /// # Errors
     /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and `end_effector`
@@ -123,7 +124,7 @@ impl<E: Element> Backbone<E> {
 
     /// Runs the backbone up to the blocks' output on `window` as `seen` says (every joint of
     /// every frame minus `seen.origin`, a point in metres; the end effector's path in the slot of
-    /// [`GRIPPER_PATH_JOINT`] if `seen.path` holds one), adding `offset` to every DCT row after
+    /// [`GRIPPER_PATH_JOINT`](crate::GRIPPER_PATH_JOINT) if `seen.path` holds one), adding `offset` to every DCT row after
     /// fc_in; leaves `z` (`[27][50]`) in `scratch` for [`Backbone::motion`] and
     /// [`Backbone::pooled`].
     ///
@@ -140,16 +141,9 @@ impl<E: Element> Backbone<E> {
         scratch: &mut Scratch,
     ) {
         let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
-        fold(window, spare);
+        fold_into(window, spare, 0);
         if let Some(path) = seen.path {
-            let mut folded_path = [[0.0f32; 3]; FRAMES_IN];
-            fold(path, &mut folded_path);
-            let columns = GRIPPER_PATH_JOINT.saturating_mul(3)..GRIPPER_PATH_JOINT.saturating_mul(3).saturating_add(3);
-            for (row, folded) in spare.iter_mut().zip(&folded_path) {
-                if let Some(slot) = row.get_mut(columns.clone()) {
-                    slot.copy_from_slice(folded);
-                }
-            }
+            fold_into(path, spare, GRIPPER_PATH_COLUMNS.start);
         }
         dct_of_folded(spare, frame_major);
         if let Some(dc) = frame_major.first_mut() {

@@ -62,6 +62,15 @@ impl<E: Element> ClassifierWeights<E> {
         Ok(self.classify_frames(window.frames(), self.backbone.seen(end_effector)?, scratch))
     }
 
+    /// Whether this classifier can run with `end_effector` (what [`ClassifierWeights::classify`]
+    /// checks first), without running it.
+    ///
+    /// # Errors
+    /// As [`ClassifierWeights::classify`].
+    pub fn check_end_effector(&self, end_effector: EndEffector<'_>) -> Result<(), EndEffectorError> {
+        self.backbone.seen(end_effector).map(|_| ())
+    }
+
     /// Classifies `window` and returns the classifier network's own 10-frame motion output too
     /// (in the window's frame; for a classifier of the gripper's path, its left wrist's slot is a
     /// motion of the end effector's path added to the window's left wrist, not a left wrist).
@@ -253,7 +262,7 @@ mod tests {
         let written = |frames: &[Frame; FRAMES_IN], path: &[[f32; 3]; FRAMES_IN]| {
             let mut frames = *frames;
             for (frame, point) in frames.iter_mut().zip(path) {
-                frame[3 * crate::GRIPPER_PATH_JOINT..3 * crate::GRIPPER_PATH_JOINT + 3].copy_from_slice(point);
+                frame[crate::GRIPPER_PATH_COLUMNS].copy_from_slice(point);
             }
             Window::new(frames).unwrap()
         };

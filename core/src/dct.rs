@@ -50,25 +50,32 @@ pub fn folded_dct<const F: usize>(
     folded: &mut [[f32; F]; FRAMES_IN],
     out: &mut [[f32; F]; FRAMES_IN],
 ) {
-    fold(window, folded);
+    fold_into(window, folded, 0);
     dct_of_folded(folded, out);
 }
 
-/// The first half of [`folded_dct`]: `folded` = the sums `x[n] + x[49 − n]` (rows `0..25`) and the
-/// differences `x[n] − x[49 − n]` (rows `25..50`) of each column of `window`.
-pub fn fold<const F: usize>(window: &[[f32; F]; FRAMES_IN], folded: &mut [[f32; F]; FRAMES_IN]) {
+/// The first half of [`folded_dct`], into columns `first..first + C` of `folded`: the sums
+/// `x[n] + x[49 − n]` (rows `0..25`) and the differences `x[n] − x[49 − n]` (rows `25..50`) of each
+/// column of `window`. The backbone folds the window, then (a classifier of the gripper's path)
+/// the end effector's path into the left wrist's columns; columns beyond `F` are not written.
+pub fn fold_into<const C: usize, const F: usize>(
+    window: &[[f32; C]; FRAMES_IN],
+    folded: &mut [[f32; F]; FRAMES_IN],
+    first: usize,
+) {
     let (early, late) = window.split_at(FOLDED_FRAMES);
     let (sums, differences) = folded.split_at_mut(FOLDED_FRAMES);
     for (((sum, difference), x), y) in sums.iter_mut().zip(differences.iter_mut()).zip(early).zip(late.iter().rev()) {
-        for (((s, d), &x), &y) in sum.iter_mut().zip(difference.iter_mut()).zip(x).zip(y) {
+        let columns = sum.iter_mut().skip(first).zip(difference.iter_mut().skip(first));
+        for (((s, d), &x), &y) in columns.zip(x).zip(y) {
             *s = x + y;
             *d = x - y;
         }
     }
 }
 
-/// The second half of [`folded_dct`]: the DCT coefficients of a [`fold`]ed window, in the row
-/// order of [`coefficient_of_row`].
+/// The second half of [`folded_dct`]: the DCT coefficients of a window folded by [`fold_into`],
+/// in the row order of [`coefficient_of_row`].
 pub fn dct_of_folded<const F: usize>(folded: &[[f32; F]; FRAMES_IN], out: &mut [[f32; F]; FRAMES_IN]) {
     let (folded_halves, _) = folded.as_chunks::<FOLDED_FRAMES>();
     let (out_halves, _) = out.as_chunks_mut::<FOLDED_FRAMES>();

@@ -23,6 +23,8 @@ pub const INTENTIONS: usize = 2;
 pub const HEAD_HIDDEN1: usize = 128;
 /// Width of the classifier head's second hidden layer.
 pub const HEAD_HIDDEN2: usize = 64;
+/// Joint index of the left wrist in the 9-joint order.
+pub const LEFT_WRIST: usize = 5;
 /// Joint index of the right wrist in the 9-joint order.
 pub const RIGHT_WRIST: usize = 6;
 /// Joint names in the order of the feature vector.

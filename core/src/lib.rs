@@ -106,6 +106,7 @@ pub use predictor::RolloutScratch;
 pub use protocol::{ProtocolError, Session};
 pub use stream::{FrameStream, StreamConfig, StreamError};
 pub use weights::{
-    Backbone, Block, ClassifierWeights, GRIPPER_PATH_JOINT, Head, Horizon, InputFrame, PredictorWeights,
+    Backbone, Block, ClassifierWeights, GRIPPER_PATH_COLUMNS, GRIPPER_PATH_JOINT, Head, Horizon, InputFrame,
+    PredictorWeights,
 };
 pub use window::{EndEffector, Intention, PLAUSIBLE_LIMIT_M, Window};

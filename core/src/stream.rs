@@ -1,9 +1,10 @@
 //! Frames from a skeleton tracker, one at a time, turned into model [`Window`]s.
 //!
-//! A [`FrameStream`] keeps the last 50 frame slots (fixed size, no heap: 6 KB), each with its
-//! timestamp and which joints were actually observed in it. Every push is checked before anything
-//! changes: a rejected push leaves the stream exactly as it was. The slots are kept in order in
-//! one `[50][27]` array (a push shifts it by one frame, 5.4 KB of `memmove`), so that
+//! A [`FrameStream`] keeps the last 50 frame slots (fixed size, no heap: 6.6 KB), each with its
+//! timestamp, the robot's end effector, and which joints (and whether the end effector) were
+//! actually observed in it. Every push is checked before anything changes: a rejected push leaves
+//! the stream exactly as it was. The slots are kept in order in one `[50][27]` array and one
+//! `[50][3]` (a push shifts them by one frame, 6 KB of `memmove`), so that
 //! [`FrameStream::window`] copies it only once.
 //!
 //! # Drop-out policy (the robustness contract)
@@ -25,7 +26,8 @@
 //! * **The end effector** sent with a frame ([`FrameStream::push_with_end_effector`]) is kept per
 //!   slot too, as a tenth tracked point with the same rules: held over a bridged run, its path
 //!   over the window ([`FrameStream::end_effector_path`]) available iff no slot of the last 50
-//!   lies in a run that is not bridged. The joints' readiness does not depend on it.
+//!   lies in a run that is not bridged (longer than `max_gap`, counted in full as for a joint).
+//!   The joints' readiness, and a frame reply's `have`, do not depend on it.
 //! * **Ready.** [`FrameStream::window`] succeeds iff the last 50 slots contain, for every joint,
 //!   no slot of a run that is not bridged — a run counts with its full length, also the part
 //!   that has already left the window. So after a joint is lost for more than `max_gap` slots
@@ -323,7 +325,7 @@ impl FrameStream {
 
     /// Forgets every frame (a new person, or a restarted tracker whose clock went back).
     pub fn reset(&mut self) {
-        // Field by field: `*self = Self::new(..)` would build a 6 KB temporary on the stack.
+        // Field by field: `*self = Self::new(..)` would build a 6.6 KB temporary on the stack.
         self.frames.frames_mut().fill([0.0; FEATURES]);
         self.end_effectors = [[0.0; 3]; FRAMES_IN];
         self.timestamps = [0; FRAMES_IN];

@@ -9,7 +9,9 @@
 //! the output (proved by a test in [`crate::norm`], and by the parity tests, whose reference
 //! implementation keeps the biases).
 
-use crate::dims::{BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, ONE_SHOT_FRAMES};
+use crate::dims::{
+    BLOCKS, FEATURES, FRAMES_IN, FRAMES_OUT, HEAD_HIDDEN1, HEAD_HIDDEN2, INTENTIONS, LEFT_WRIST, ONE_SHOT_FRAMES,
+};
 use crate::element::Element;
 use crate::linear::{Linear, Matrix};
 use crate::qmatmul;
@@ -124,7 +126,10 @@ pub enum InputFrame {
 
 /// The joint whose slot a model of [`InputFrame::GripperPath`] reads the end effector's path in:
 /// the left wrist, the hand that does not hand over.
-pub const GRIPPER_PATH_JOINT: usize = 5;
+pub const GRIPPER_PATH_JOINT: usize = LEFT_WRIST;
+
+/// That joint's 3 features in a [`Frame`](crate::Frame): `3 * GRIPPER_PATH_JOINT ..` + 3.
+pub const GRIPPER_PATH_COLUMNS: core::ops::Range<usize> = 3 * GRIPPER_PATH_JOINT..3 * GRIPPER_PATH_JOINT + 3;
 
 /// The intention classifier: backbone (no embedding) + head.
 #[derive(Clone, Debug, PartialEq)]

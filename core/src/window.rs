@@ -68,12 +68,15 @@ impl Window {
 
 /// What a command knows of the robot's end effector, in the window's frame (metres): the models
 /// of [`InputFrame::EndEffector`](crate::InputFrame) need its position at the window's last
-/// frame, those of [`InputFrame::GripperPath`](crate::InputFrame) its path over all 50 frames.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// frame (`last`), those of [`InputFrame::GripperPath`](crate::InputFrame) its path over all 50
+/// frames (`path`, seen from its own last point). The two may differ: a
+/// [`FrameStream`](crate::FrameStream) whose last frame came without one has no `last`, but a
+/// path that holds the point seen before.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EndEffector<'a> {
     /// At the window's last frame.
     pub last: Option<[f32; 3]>,
-    /// At each of the window's 50 frames, oldest first.
+    /// `[50][3]`: at each of the window's 50 frames, oldest first.
     pub path: Option<&'a [[f32; 3]; FRAMES_IN]>,
 }
 
@@ -93,7 +96,7 @@ impl<'a> EndEffector<'a> {
 }
 
 /// Returns the first non-finite or implausible `(index, value)` of `values`: a frame's 27
-/// coordinates, a joint's or the end effector's 3.
+/// coordinates, a joint's or the end effector's 3, or an end effector path's 150.
 pub(crate) fn check_values(values: &[f32]) -> Result<(), (usize, f32)> {
     match values.iter().position(|v| !v.is_finite() || v.abs() > PLAUSIBLE_LIMIT_M) {
         Some(index) => Err((index, values.get(index).copied().unwrap_or(f32::NAN))),

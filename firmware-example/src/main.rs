@@ -134,6 +134,9 @@ fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout
         return;
     };
     let ee = Some(case.end_effector.map(f32::from_bits));
+    // `[50][3]`: a gripper held still over the window, as `build.rs` classified the case.
+    let path = [case.end_effector.map(f32::from_bits); FRAMES_IN];
+    let known = EndEffector { last: ee, path: Some(&path) };
     for intention in Intention::ALL {
         let i = intention.label();
         match PREDICTOR.forward(&window, intention, ee, scratch) {
@@ -148,10 +151,9 @@ fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout
             Err(_) => report.check(format_args!("{name}: rollout, intention {i}: the predictor runs"), false),
         };
     }
-    let (Ok(class), Ok(labelled)) = (
-        CLASSIFIER.classify(&window, EndEffector::at(ee), scratch),
-        CLASSIFIER.rollout_with(&PREDICTOR, &window, EndEffector::at(ee), rollout),
-    ) else {
+    let (Ok(class), Ok(labelled)) =
+        (CLASSIFIER.classify(&window, known, scratch), CLASSIFIER.rollout_with(&PREDICTOR, &window, known, rollout))
+    else {
         report.check(format_args!("{name}: the classifier classifies the window"), false);
         return;
     };
@@ -216,8 +218,10 @@ fn is_error(text: &[u8], code: &str) -> bool {
 fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mut [u8; REPLY_CAPACITY]) {
     let Some(window) = window_of(CASES[1].window) else { return };
     let ee = Some(CASES[1].end_effector.map(f32::from_bits));
+    let path = [CASES[1].end_effector.map(f32::from_bits); FRAMES_IN]; // `[50][3]`, as in the model checks
+    let known = EndEffector { last: ee, path: Some(&path) };
     let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, ee, scratch));
-    let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, EndEffector::at(ee), scratch));
+    let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, known, scratch));
     let pipeline = br#"{"cmd":"predict","frames":25}"#;
     let (_, line) = measure::peak_stack(|| session.handle_line(pipeline, reply));
     say!(
@@ -239,7 +243,7 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     {
         say!("FAIL the measured predictor needs an end effector it was not given");
     }
-    if measure::counted(|| CLASSIFIER.classify(black_box(&window), EndEffector::at(black_box(ee)), scratch)).is_err() {
+    if measure::counted(|| CLASSIFIER.classify(black_box(&window), black_box(known), scratch)).is_err() {
         say!("FAIL the measured classifier needs an end effector it was not given");
     }
     if measure::counted(|| session.handle_line(black_box(pipeline), reply)).is_err() {

@@ -193,14 +193,15 @@ pub fn parse_window(text: &str) -> Result<WindowCsv, WindowCsvError> {
                 return Err(line_error(number, format!("column {}: {bad:?} is not a number", column + 1)));
             }
         };
+        let first = width.is_none();
         let expected = *width.get_or_insert(if row.len() == FEATURES + 3 { FEATURES + 3 } else { FEATURES });
         if row.len() != expected {
-            let or = if expected == FEATURES {
+            let why = if first {
                 format!(" (or {} with the end effector)", FEATURES + 3)
             } else {
-                String::new()
+                ", as the first row".into()
             };
-            return Err(line_error(number, format!("expected {expected} values{or}, found {}", row.len())));
+            return Err(line_error(number, format!("expected {expected} values{why}, found {}", row.len())));
         }
         if let Some(column) = row.iter().position(|v| !v.is_finite()) {
             return Err(line_error(number, format!("column {}: value is not finite", column + 1)));

@@ -15,7 +15,7 @@ use std::time::Instant;
 use candle_core::{Device, Tensor, Var};
 use indicatif::{ProgressBar, ProgressStyle};
 use intentmotion_core::{
-    ClassifierWeights, FEATURES, FRAMES_IN, Frame, GRIPPER_PATH_JOINT, Horizon, INTENTIONS, InputFrame,
+    ClassifierWeights, FEATURES, FRAMES_IN, Frame, GRIPPER_PATH_COLUMNS, Horizon, INTENTIONS, InputFrame,
     PredictorWeights,
 };
 use rand::Rng;
@@ -675,11 +675,11 @@ fn host_batch(
     b
 }
 
-/// Writes `path[t]` into the slot of [`GRIPPER_PATH_JOINT`] of `frames[t]`.
+/// Writes `path[t]` into the slot of [`GRIPPER_PATH_JOINT`](intentmotion_core::GRIPPER_PATH_JOINT)
+/// of `frames[t]`.
 pub fn write_gripper_path(frames: &mut [Frame], path: &[[f32; 3]]) {
-    let slot = 3 * GRIPPER_PATH_JOINT..3 * GRIPPER_PATH_JOINT + 3;
     for (frame, point) in frames.iter_mut().zip(path) {
-        frame[slot.clone()].copy_from_slice(point);
+        frame[GRIPPER_PATH_COLUMNS].copy_from_slice(point);
     }
 }
 
@@ -803,8 +803,9 @@ fn progress(iters: usize, quiet: bool) -> ProgressBar {
 /// [`WindowSpec::train`]), in batch order `order`.
 ///
 /// # Errors
-/// No windows, windows of another shape, a batch plan that does not fit, a non-finite loss
-/// (naming the iteration), or a tensor error.
+/// A predictor of the gripper's path ([`TrainError::GripperPathPredictor`]), no windows, windows
+/// of another shape, a batch plan that does not fit, a non-finite loss (naming the iteration), or
+/// a tensor error.
 pub fn train(
     net: &Net,
     windows: &Windows,
@@ -813,6 +814,9 @@ pub fn train(
     quiet: bool,
 ) -> Result<History, TrainError> {
     let (spec, horizon) = (windows.spec(), net.horizon());
+    if matches!(net, Net::Predictor(_)) && cfg.input == InputFrame::GripperPath {
+        return Err(TrainError::GripperPathPredictor);
+    }
     if spec.input != FRAMES_IN || spec.target != horizon.frames() {
         return Err(TrainError::WindowsDoNotFit { target: spec.target, horizon });
     }
@@ -956,7 +960,7 @@ pub struct Trained<W> {
 /// `order`.
 ///
 /// # Errors
-/// [`TrainError::GripperPathPredictor`], or see [`train`] and [`predictor_model`].
+/// See [`train`] and [`predictor_model`].
 pub fn train_predictor(
     trials: &[crate::data::Trial],
     stride: usize,
@@ -966,9 +970,6 @@ pub fn train_predictor(
     order: BatchOrder<'_>,
     quiet: bool,
 ) -> Result<Trained<PredictorWeights<f32>>, TrainError> {
-    if cfg.input == InputFrame::GripperPath {
-        return Err(TrainError::GripperPathPredictor);
-    }
     // The clone shares the parameters (`Var`s are shared handles) and so sees the updates.
     let model = predictor_model(cfg.seed, conditioned, cfg.horizon, cfg.blocks, init)?;
     let windows = crate::data::windows(trials, WindowSpec { stride, ..WindowSpec::train(cfg.horizon) });
@@ -1057,7 +1058,7 @@ mod tests {
         let relative = host_batch(&windows, &indices, &reversed, &[], &seen(EndEffectorFrame::LastInput, true));
         let cfg = TrainConfig { input: InputFrame::GripperPath, ..seen(EndEffectorFrame::LastInput, true) };
         let path = host_batch(&windows, &indices, &reversed, &[], &cfg);
-        let slot = 3 * GRIPPER_PATH_JOINT..3 * GRIPPER_PATH_JOINT + 3;
+        let slot = GRIPPER_PATH_COLUMNS;
         let frames = |values: &[f32]| values.chunks_exact(FEATURES).map(<[f32]>::to_vec).collect::<Vec<_>>();
         for (batch, (a, b)) in
             [(relative.inputs, path.inputs), (relative.targets, path.targets)].into_iter().enumerate()

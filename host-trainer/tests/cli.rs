@@ -252,7 +252,7 @@ fn bad_inputs_fail_with_clear_messages() {
     let short_row = vec!["1"; 26].join(",");
     // (file, (line, replacement text), expected message)
     let cases = [
-        ("columns.csv", (7, short_row), "line 7: expected 27 values (or 30 with the end effector), found 26"),
+        ("columns.csv", (7, short_row), "line 7: expected 27 values, as the first row, found 26"),
         ("text.csv", (9, format!("abc,{}", vec!["1"; 26].join(","))), "line 9: column 1: \"abc\" is not a number"),
         ("nan.csv", (12, format!("1,NaN,{}", vec!["1"; 25].join(","))), "line 12: column 2: value is not finite"),
         ("rows.csv", (51, String::new()), "expected 50 rows, found 49"),

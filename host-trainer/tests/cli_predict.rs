@@ -74,8 +74,11 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
     // Bad windows: each names the problem and the line (the header is line 1).
     let mut short = rows.clone();
     short[2].pop();
-    let cases: [(&str, String, &str); 5] = [
-        ("columns", window_csv(&short), "line 4: expected 27 values (or 30 with the end effector), found 26"),
+    let mut short_first = rows.clone();
+    short_first[0].pop();
+    let cases: [(&str, String, &str); 6] = [
+        ("columns", window_csv(&short), "line 4: expected 27 values, as the first row, found 26"),
+        ("first", window_csv(&short_first), "line 2: expected 27 values (or 30 with the end effector), found 26"),
         ("rows", window_csv(&rows[..49]), "expected 50 rows, found 49"),
         ("text", window_csv(&rows).replacen("0.0", "zero", 1), "is not a number"),
         ("nan", window_csv(&rows).replacen("0.0", "NaN", 1), "not finite"),
@@ -144,6 +147,10 @@ fn a_gripper_path_classifier_reads_the_end_effector_from_the_window_rows() {
     );
     let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_fails_with(
+        &intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30), "--end-effector", "0.9,0.2,1.1"]),
+        "leave out --end-effector",
+    );
     let logits = |out: &Output| String::from_utf8_lossy(&out.stdout).lines().next().map(str::to_string);
     // The path is read: another path, another answer.
     let other: Vec<Vec<f64>> = with_path.iter().map(|r| [&r[..27], &[0.9, -0.3, 1.6]].concat()).collect();

@@ -60,7 +60,8 @@ pub enum ProtocolError {
     /// The stream rejected the frame, or has no window yet.
     Stream(StreamError),
     /// A model that sees its window from the end effector could not run: the last frame carried
-    /// no `"ee"`, or a bad one.
+    /// no `"ee"`, or a bad one; or a classifier of the gripper's path had no `"ee"` for a frame of
+    /// its window (beyond what the stream bridges).
     EndEffector(EndEffectorError),
 }
 

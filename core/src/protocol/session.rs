@@ -90,7 +90,8 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
     /// # Errors
     /// [`ProtocolError::Stream`]: the frame was rejected, or no window is ready for a command;
     /// [`ProtocolError::EndEffector`]: a command needs a model of the end effector's frame and
-    /// the last frame carried no (plausible) end effector.
+    /// the last frame carried no (plausible) end effector, or a classifier of the gripper's path
+    /// and a frame of the window carried none that the stream could bridge.
     pub fn execute(&mut self, request: Request) -> Result<Response<'_>, ProtocolError> {
         match request {
             Request::Frame { timestamp, joints, valid, end_effector } => {

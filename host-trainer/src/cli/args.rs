@@ -121,7 +121,7 @@ pub struct RecipeArgs {
     /// L_re + L_v, no warm-up).
     #[arg(long, value_enum, default_value_t = Recipe::IntentMotion)]
     pub recipe: Recipe,
-    /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c; `none` (a
+    /// Override the recipe's loss terms: comma-separated from re, v, rer, vr, c; `none` alone (a
     /// classifier only) trains on the cross-entropy alone.
     #[arg(long, value_delimiter = ',')]
     pub losses: Option<Vec<LossTerm>>,
@@ -129,7 +129,8 @@ pub struct RecipeArgs {
     #[arg(long)]
     pub embedding: Option<bool>,
     /// L_c's reach term only where the true last hand is within this many metres of the end
-    /// effector (default: everywhere, the paper's).
+    /// effector (default: everywhere, the paper's; needs L_c in the run: `--recipe paper`, or c
+    /// in `--losses`).
     #[arg(long, value_name = "METRES", value_parser = parse_gate)]
     pub reach_gate: Option<f32>,
     /// Hand joint of L_rer / L_vr / L_c (9-joint order; the authors' code uses 5).
@@ -367,14 +368,23 @@ pub fn end_effector_error(file: &std::path::Path, error: intentmotion_core::EndE
     format!("{}: {error} ({give})", file.display())
 }
 
-/// What `predict` and `classify` know of the end effector: `--end-effector` (or else the last row's
-/// of a window CSV that carries it), and the path of such a window.
+/// What `predict` and `classify` know of the end effector: `--end-effector`, or the path of a window
+/// CSV whose rows carry it (and its last row's point); not both, so that every model sees the
+/// window from the same point.
+///
+/// # Errors
+/// `--end-effector` given with such a window.
 pub fn end_effector_of(
     csv: &intentmotion_trainer::model_file::WindowCsv,
     given: Option<[f32; 3]>,
-) -> intentmotion_core::EndEffector<'_> {
-    let path = csv.end_effector_path.as_ref();
-    intentmotion_core::EndEffector { last: given.or_else(|| path.and_then(|p| p.last().copied())), path }
+) -> Result<intentmotion_core::EndEffector<'_>, String> {
+    match (&csv.end_effector_path, given) {
+        (Some(_), Some(_)) => {
+            Err("the window's rows carry the end effector (30 values): leave out --end-effector".into())
+        }
+        (Some(path), None) => Ok(intentmotion_core::EndEffector::path(path)),
+        (None, given) => Ok(intentmotion_core::EndEffector::at(given)),
+    }
 }
 
 /// `--hand`: a joint index `0..9`.
@@ -396,6 +406,25 @@ pub fn parse_horizon(s: &str) -> Result<Horizon, String> {
 }
 
 impl RecipeArgs {
+    /// Flags that contradict each other, refused before anything is read or trained.
+    ///
+    /// # Errors
+    /// A classifier with `--horizon 25`, `--losses none` with another term, or `--reach-gate` without L_c.
+    pub fn check(&self) -> Result<(), String> {
+        if self.classifier && self.horizon == Some(Horizon::OneShot) {
+            return Err("--horizon 25 trains a one-shot predictor; the classifier predicts 10 frames per forward \
+                        pass (its head pools DCT rows 0..10): leave out --horizon or --classifier"
+                .into());
+        }
+        if self.losses.as_ref().is_some_and(|terms| terms.contains(&LossTerm::None) && terms.len() > 1) {
+            return Err("--losses none trains on the cross-entropy alone: give it no other term".into());
+        }
+        if self.reach_gate.is_some() && !self.config().losses.c {
+            return Err("--reach-gate gates L_c's reach term, and this run has no L_c: add c to --losses".into());
+        }
+        Ok(())
+    }
+
     /// The library's training configuration of these arguments (horizon: `--horizon`, else 10;
     /// see [`RecipeArgs::predictor_horizon`] for fine-tuning).
     pub fn config(&self) -> TrainConfig {
@@ -552,6 +581,22 @@ mod tests {
         assert_eq!(recipe(&["--input-frame", "end-effector"]).config().input, InputFrame::EndEffector);
         let path = recipe(&["--classifier", "--input-frame", "gripper-path"]);
         assert_eq!(path.config().input, InputFrame::GripperPath);
+        // Contradicting flags are refused; the same flags apart are not.
+        for bad in [
+            &["--classifier", "--horizon", "25"][..],
+            &["--losses", "none,re"],
+            &["--reach-gate", "0.4"],
+            &["--losses", "re,v", "--reach-gate", "0.4"],
+        ] {
+            assert!(recipe(bad).check().is_err(), "{bad:?}");
+        }
+        for good in [
+            &["--horizon", "25"][..],
+            &["--classifier", "--losses", "none"],
+            &["--recipe", "paper", "--reach-gate", "0.4"],
+        ] {
+            assert_eq!(recipe(good).check(), Ok(()), "{good:?}");
+        }
         // the cross-entropy's target is the label unless asked; `--losses none` leaves the classifier its
         // cross-entropy alone
         assert_eq!(recipe(&["--classifier"]).config().class_target, ClassTarget::Mode);

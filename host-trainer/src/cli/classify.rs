@@ -21,8 +21,8 @@ pub struct Args {
     #[arg(long)]
     window: PathBuf,
     /// The robot's end effector at the window's last frame, metres: needed by a classifier that sees
-    /// the window from it (its note says "input end-effector"). Default: the window's last row's, if
-    /// its rows carry it.
+    /// the window from it (its note says "input end-effector"), unless the window's rows carry it
+    /// (then it is their last row's, and this flag is refused).
     #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point)]
     end_effector: Option<[f32; 3]>,
     /// Also roll out 3 steps with this predictor, labelling each step; prints the step labels and their mode.
@@ -34,7 +34,7 @@ pub struct Args {
 pub fn run(args: &Args) -> CliResult {
     let classifier = load_classifier(&args.weights)?;
     let csv = load_window(&args.window)?;
-    let (window, ee) = (&csv.window, end_effector_of(&csv, args.end_effector));
+    let (window, ee) = (&csv.window, end_effector_of(&csv, args.end_effector)?);
     let class = classifier
         .classify(window, ee, &mut Box::new(Scratch::new()))
         .map_err(|e| end_effector_error(&args.weights, e))?;

@@ -19,7 +19,8 @@ pub struct Args {
     /// Predictor weight file.
     #[arg(long)]
     weights: PathBuf,
-    /// Window CSV: 50 rows × 27 values, oldest first.
+    /// Window CSV: 50 rows × 27 values, oldest first, or × 30 with the end effector in each frame
+    /// (needed by a classifier of the gripper's path, its note says "input gripper-path").
     #[arg(long)]
     window: PathBuf,
     /// 0 collaborative, 1 non-collaborative; needed unless --classifier, refused by a siMLPe predictor (no
@@ -30,7 +31,8 @@ pub struct Args {
     #[arg(long, conflicts_with = "intention")]
     classifier: Option<PathBuf>,
     /// The robot's end effector at the window's last frame, metres: needed by a predictor or a
-    /// classifier that sees the window from it (its note says "input end-effector").
+    /// classifier that sees the window from it (its note says "input end-effector"), unless the
+    /// window's rows carry it (then it is their last row's, and this flag is refused).
     #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point)]
     end_effector: Option<[f32; 3]>,
     /// 10 (one forward) or 25 (one forward of a one-shot predictor, else a 3-step autoregressive rollout).
@@ -92,24 +94,24 @@ pub fn run(args: &Args) -> CliResult {
     let predictor = load_predictor(&args.weights)?;
     let source = IntentionSource::of(args, predictor.conditioned)?;
     let csv = load_window(&args.window)?;
-    let (window, ee) = (csv.window.clone(), end_effector_of(&csv, args.end_effector));
+    let (window, ee) = (&csv.window, end_effector_of(&csv, args.end_effector)?);
     let rollout = args.frames == 25;
     // A model that sees the window from the end effector needs --end-effector: checked here, where
     // the error can name its file.
     predictor.backbone.origin(ee.last).map_err(|e| end_effector_error(&args.weights, e))?;
     if let (IntentionSource::Classifier(classifier), Some(path)) = (&source, &args.classifier) {
-        classifier.classify(&window, ee, &mut Box::new(Scratch::new())).map_err(|e| end_effector_error(path, e))?;
+        classifier.check_end_effector(ee).map_err(|e| end_effector_error(path, e))?;
     }
     let rows: Vec<Frame> = match (source, rollout) {
         (IntentionSource::Given(intention), true) => {
-            predictor.rollout(&window, intention, ee.last, &mut Box::new(RolloutScratch::new()))?.to_vec()
+            predictor.rollout(window, intention, ee.last, &mut Box::new(RolloutScratch::new()))?.to_vec()
         }
         (IntentionSource::Given(intention), false) => {
-            predictor.forward(&window, intention, ee.last, &mut Box::new(Scratch::new()))?.to_vec()
+            predictor.forward(window, intention, ee.last, &mut Box::new(Scratch::new()))?.to_vec()
         }
         (IntentionSource::Classifier(classifier), true) => {
             let scratch = &mut Box::new(RolloutScratch::new());
-            let labelled = classifier.rollout_with(&predictor, &window, ee, scratch)?;
+            let labelled = classifier.rollout_with(&predictor, window, ee, scratch)?;
             let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
             let mode = labelled.intention.label();
             eprintln!("intention chosen by the classifier at the 3 steps: {}; mode of 3: {mode}", steps.join(","));
@@ -117,9 +119,9 @@ pub fn run(args: &Args) -> CliResult {
         }
         (IntentionSource::Classifier(classifier), false) => {
             let mut scratch = Box::new(Scratch::new());
-            let intention = classifier.classify(&window, ee, &mut scratch)?.intention;
+            let intention = classifier.classify(window, ee, &mut scratch)?.intention;
             eprintln!("intention chosen by the classifier: {}", intention.label());
-            predictor.forward(&window, intention, ee.last, &mut scratch)?.to_vec()
+            predictor.forward(window, intention, ee.last, &mut scratch)?.to_vec()
         }
     };
     let mut out = std::io::stdout().lock();

@@ -5,7 +5,6 @@
 
 use std::path::PathBuf;
 
-use intentmotion_core::Horizon;
 use intentmotion_trainer::model_file::{load_classifier, load_predictor};
 use intentmotion_trainer::report;
 use intentmotion_trainer::train::{BatchOrder, BatchPlan, TrainConfig, train_classifier, train_predictor};
@@ -38,11 +37,7 @@ pub struct Args {
 /// Trains, writes the weight file (and the history), and reports the run on stderr.
 pub fn run(args: &Args) -> CliResult {
     let Args { data, recipe, output, history, batch_order } = args;
-    if recipe.classifier && recipe.horizon == Some(Horizon::OneShot) {
-        return Err("--horizon 25 trains a one-shot predictor; the classifier predicts 10 frames per forward pass \
-                    (its head pools DCT rows 0..10): leave out --horizon or --classifier"
-            .into());
-    }
+    recipe.check()?;
     let (trials, line) = training_trials(data)?;
     eprintln!("{line}");
     let cfg = recipe.config();
