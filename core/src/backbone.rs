@@ -35,10 +35,11 @@ use crate::element::Element;
 use crate::error::EndEffectorError;
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
+use crate::qmatmul::TemporalScratch;
 use crate::weights::{Backbone, GRIPPER_PATH_COLUMNS, InputFrame};
 use crate::window::{EndEffector, check_values};
 
-/// Caller-owned working memory of one forward pass (21.6 KB; reused, never initialised per call).
+/// Caller-owned working memory of one forward pass (29.3 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
 pub struct Scratch {
     /// `[50][27]`: DCT of the window, rows in the order of [`coefficient_of_row`].
@@ -49,6 +50,8 @@ pub struct Scratch {
     feature_major: [[f32; FRAMES_IN]; FEATURES],
     /// `[27][50]`: one temporal layer's output.
     temporal: [[f32; FRAMES_IN]; FEATURES],
+    /// The int8 temporal kernel's packed operands (7.7 KB).
+    packed: TemporalScratch,
 }
 
 impl Scratch {
@@ -59,6 +62,7 @@ impl Scratch {
             spare: [[0.0; FEATURES]; FRAMES_IN],
             feature_major: [[0.0; FRAMES_IN]; FEATURES],
             temporal: [[0.0; FRAMES_IN]; FEATURES],
+            packed: TemporalScratch::new(),
         }
     }
 }
@@ -140,7 +144,7 @@ impl<E: Element> Backbone<E> {
         offset: &[f32; FEATURES],
         scratch: &mut Scratch,
     ) {
-        let Scratch { frame_major, spare, feature_major, temporal, .. } = scratch;
+        let Scratch { frame_major, spare, feature_major, temporal, packed } = scratch;
         fold_into(window, spare, 0);
         if let Some(path) = seen.path {
             fold_into(path, spare, GRIPPER_PATH_COLUMNS.start);
@@ -162,7 +166,7 @@ impl<E: Element> Backbone<E> {
             }
         }
         for block in self.used_blocks() {
-            block.apply_temporal(feature_major, temporal);
+            block.apply_temporal(feature_major, temporal, packed);
             add_layer_norm(feature_major, temporal, &block.alpha, &block.beta);
         }
     }

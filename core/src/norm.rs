@@ -10,8 +10,9 @@ use crate::dims::{FEATURES, FRAMES_IN};
 pub const LN_EPS: f32 = 1e-5;
 
 /// The correctly rounded IEEE 754 square root: `f32::sqrt` (one `vsqrtss`) when `std` is linked,
-/// [`correctly_rounded_sqrt`] otherwise (software on the Cortex-M4F: `vsqrt.f32` needs `unsafe`
-/// inline assembly). Being exact, the two agree bit for bit (tested), so this choice cannot break
+/// [`intentmotion_dsp::vsqrt`] otherwise (`vsqrt.f32` on a Cortex-M4F, 14 cycles; `libm::sqrtf`
+/// on a target without an FPU). All of them are correctly rounded, so they agree bit for bit
+/// (tested here, and on the Cortex-M4F by the firmware example), and this choice cannot break
 /// host/MCU identity. On x86 the hardware instruction also matters for speed: libm's software
 /// root uses legacy-SSE `sqrtss`, which pays an AVX→SSE transition per call inside the
 /// AVX-vectorised LayerNorm.
@@ -23,57 +24,7 @@ pub fn sqrt(x: f32) -> f32 {
     }
     #[cfg(not(feature = "std"))]
     {
-        correctly_rounded_sqrt(x)
-    }
-}
-
-/// `√x` rounded to nearest, exactly as IEEE 754 `squareRoot` (so equal to `f32::sqrt` on every
-/// input: tested exhaustively on the normal floats), and cheaper than `libm::sqrtf` on the
-/// Cortex-M4F (no special cases on the LayerNorm's path, inlined).
-///
-/// 1. An estimate `root`: the exponent-halving bit trick (≤ 3.5 % off), then three Heron steps
-///    `root ← (root + x/root)/2` in f32 (≈ 6e-4, 2e-7, then within f32 rounding).
-/// 2. The exact check, in integers: with `q` the 24-bit significand of `root`, `root` is the
-///    nearest float iff `(q − ½)² < n < (q + ½)²`, where `n = x / ulp(root)²` is an integer
-///    (`x`'s significand shifted left by `e_x − 2 e_root + 23`, between 22 and 25); that is
-///    `d = n − q²` in `[1 − q, q]` (no square root of a float lies half-way between two floats).
-///    `d` is small (|d| < 2^27), so 32-bit wrapping arithmetic computes it exactly although `n`
-///    and `q²` do not fit. Outside that range `root` moves one float up or down (its bit pattern
-///    ± 1, which crosses binades correctly); below a power of two the next float is half an ulp
-///    away, so there the lower bound is `1 − q/2`.
-///
-/// Scaling `x` by 4 doubles the bit trick's guess and every Heron step exactly and leaves the
-/// shift unchanged, so the result depends only on `x`'s significand and exponent parity: the test
-/// over all 2^24 such pairs covers every normal input. Zero, subnormals, negatives, infinities
-/// and NaN go to `libm::sqrtf`.
-#[inline(always)]
-pub fn correctly_rounded_sqrt(x: f32) -> f32 {
-    const SIGNIFICAND_MASK: u32 = (1 << 23) - 1;
-    const IMPLICIT_BIT: u32 = 1 << 23;
-    let bits = x.to_bits();
-    // Positive normal floats: bit patterns 0x0080_0000..0x7F80_0000.
-    if bits.wrapping_sub(0x0080_0000) >= 0x7F00_0000 {
-        return libm::sqrtf(x);
-    }
-    // Halve the biased exponent (+ 127 << 22 restores the bias), less 0x4_B0D2, which centres the
-    // error of the linear-in-the-significand guess: at most 3.5 %.
-    let mut root = f32::from_bits((bits >> 1).wrapping_add(0x1FBB_4F2E));
-    for _ in 0..3 {
-        root = 0.5 * (root + x / root);
-    }
-    let root_bits = root.to_bits();
-    let q = (root_bits & SIGNIFICAND_MASK) | IMPLICIT_BIT;
-    let shift = (bits >> 23).wrapping_sub((root_bits >> 23).wrapping_mul(2)).wrapping_add(23 + 127);
-    let n = ((bits & SIGNIFICAND_MASK) | IMPLICIT_BIT).wrapping_shl(shift);
-    let d = n.wrapping_sub(q.wrapping_mul(q)) as i32;
-    // The float below a power of two is half an ulp away, so the midpoint below is a quarter ulp.
-    let lower = 1i32.wrapping_sub((q >> u32::from(q == IMPLICIT_BIT)) as i32);
-    if d > q as i32 {
-        f32::from_bits(root_bits.wrapping_add(1))
-    } else if d < lower {
-        f32::from_bits(root_bits.wrapping_sub(1))
-    } else {
-        root
+        intentmotion_dsp::vsqrt(x)
     }
 }
 
@@ -186,6 +137,11 @@ fn column_statistics<const C: usize>(
 mod tests {
     use super::*;
 
+    /// The larger of two errors, a NaN error counting as infinite (`f32::max` would drop it).
+    fn nan_is_infinite_max(worst: f32, error: f32) -> f32 {
+        if error.is_nan() { f32::INFINITY } else { worst.max(error) }
+    }
+
     fn sample() -> [[f32; FRAMES_IN]; FEATURES] {
         core::array::from_fn(|f| core::array::from_fn(|k| ((f * 7 + k * 3) % 11) as f32 * 0.1 - 0.4))
     }
@@ -214,24 +170,13 @@ mod tests {
         }
     }
 
-    /// `correctly_rounded_sqrt` equals `f32::sqrt` on every significand with both exponent
-    /// parities (2^24 inputs: it depends on nothing else), on every 97th bit pattern of all
-    /// floats (signs, exponents, subnormals, infinities, NaNs), and at the edges.
+    /// The square root the firmware takes (`intentmotion_dsp::vsqrt`: its portable twin here)
+    /// equals `f32::sqrt` on the LayerNorm's edge cases too.
     #[test]
-    fn correctly_rounded_sqrt_is_exact() {
-        let same = |x: f32| {
-            let (want, got) = (x.sqrt(), correctly_rounded_sqrt(x));
-            want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan())
-        };
-        for significand in 0..1u32 << 23 {
-            for exponent_field in [126u32, 127] {
-                let x = f32::from_bits(exponent_field << 23 | significand);
-                assert!(same(x), "sqrt({x:e}) = {:e}, not {:e}", correctly_rounded_sqrt(x), x.sqrt());
-            }
-        }
-        let edges = [0.0, -0.0, 1.0, 4.0, f32::MIN_POSITIVE, f32::MAX, f32::INFINITY, -1.0, f32::NAN, 1e-5, 2.0];
-        for x in (0..=u32::MAX).step_by(97).map(f32::from_bits).chain(edges) {
-            assert!(same(x), "sqrt({x:e}) = {:e}, not {:e}", correctly_rounded_sqrt(x), x.sqrt());
+    fn the_firmware_square_root_equals_std() {
+        for x in [0.0, -0.0, 1.0, 4.0, f32::MIN_POSITIVE, f32::MAX, f32::INFINITY, -1.0, f32::NAN, 1e-5, 2.0] {
+            let (want, got) = (x.sqrt(), intentmotion_dsp::vsqrt(x));
+            assert!(want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan()), "sqrt({x:e})");
         }
     }
 
@@ -267,7 +212,8 @@ mod tests {
         let (mut a, mut b) = ([[0.0; FRAMES_IN]; FEATURES], [[0.0; FRAMES_IN]; FEATURES]);
         add_layer_norm(&mut a, &u, &alpha, &beta);
         add_layer_norm(&mut b, &shifted, &alpha, &beta);
-        let worst = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        let worst =
+            a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, nan_is_infinite_max);
         assert!(worst < 1e-5, "max difference {worst}");
     }
 }

@@ -39,17 +39,11 @@
 //! operations, identical on both. [`reference()`] computes the same outputs with a plain triple
 //! loop over unpacked i16 values; tests compare it with the tiled kernel bit for bit.
 
-use crate::dims::FRAMES_IN;
+use crate::dims::{FEATURES, FRAMES_IN};
 use crate::element::{Int8Temporal, MAX_ROW_SHIFT, bf16_to_f32};
 
 /// Pairs of motion coefficients `1..50` (the last one padded with 0).
 pub const PAIRS: usize = FRAMES_IN / 2;
-
-/// Motion coefficient `2p + 1 + half` of `row`, or 0 for the padding.
-#[inline(always)]
-fn motion<T: Copy + Default>(row: &[T; FRAMES_IN], p: usize, half: usize) -> T {
-    row.get(p.wrapping_mul(2).wrapping_add(1).wrapping_add(half)).copied().unwrap_or_default()
-}
 
 /// Output rows computed together: 3 on the Cortex-M4F (see the module docs), 9 on hosts.
 const TILE_ROWS: usize = if cfg!(target_arch = "arm") { 3 } else { 9 };
@@ -62,6 +56,33 @@ const K_LIMIT: i32 = 100;
 /// `1.5 · 2^23`: adding it to `|v| < 2^22` rounds `v` to an integer (half to even) in the low
 /// mantissa bits.
 const ROUNDING: f32 = 12_582_912.0;
+
+/// The weight row of the padding coefficient 50.
+const ZERO_ROW: [i8; FRAMES_IN] = [0; FRAMES_IN];
+
+/// The packed operands of one temporal layer (7.7 KB), caller-owned and reused from layer to
+/// layer like the rest of [`Scratch`](crate::Scratch): every call overwrites all of it, so it is
+/// never cleared.
+#[derive(Clone, Debug)]
+pub struct TemporalScratch {
+    /// `[50][25]`: output `o`'s motion-coefficient weights `w[o][2p + 1]`, `w[o][2p + 2]` in word `p` (step 2).
+    weights: [[u32; PAIRS]; FRAMES_IN],
+    /// `[27][25]`: row `f`'s activations `a[f][2p + 1]`, `a[f][2p + 2]` in word `p` (step 1).
+    rows: [[u32; PAIRS]; FEATURES],
+}
+
+impl TemporalScratch {
+    /// Zeroed; any contents are fine.
+    pub const fn new() -> Self {
+        Self { weights: [[0; PAIRS]; FRAMES_IN], rows: [[0; PAIRS]; FEATURES] }
+    }
+}
+
+impl Default for TemporalScratch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
 
 /// `2^n` exactly, for `−126 ≤ n ≤ 127`.
 #[inline(always)]
@@ -82,55 +103,54 @@ fn pack(lo: i16, hi: i16) -> u32 {
     u32::from(lo as u16) | (u32::from(hi as u16) << 16)
 }
 
-/// `acc + lo(x)·lo(w) + hi(x)·hi(w)`: two 16 × 16-bit multiply-adds (`smlabb` + `smlatt`).
+/// `acc + lo(x)·lo(w) + hi(x)·hi(w)`: two 16 × 16-bit multiply-adds in one `smlad` on the
+/// Cortex-M4F ([`intentmotion_dsp::smlad`]; plain Rust elsewhere, the same bits).
 #[inline(always)]
 fn dual_mac(acc: i32, x: u32, w: u32) -> i32 {
-    // 16 × 16-bit products always fit in i32 (at most 2^30): `wrapping_mul` never wraps.
-    let lo = i32::from(x as i16).wrapping_mul(i32::from(w as i16));
-    let hi = ((x as i32) >> 16).wrapping_mul((w as i32) >> 16);
-    acc.wrapping_add(lo).wrapping_add(hi)
+    intentmotion_dsp::smlad(x, w, acc)
 }
 
 /// Step 1 for one row: writes the packed i16 activations of the motion coefficients `x[1..50]`
 /// and returns their exponent `k`.
 #[inline(always)]
 fn quantize_row(x: &[f32; FRAMES_IN], out: &mut [u32; PAIRS]) -> i32 {
+    let [_, motion @ ..] = x;
     // The largest |x| as bits: shifted left by one, a float's bit pattern loses its sign and
     // orders like its magnitude.
-    let max_bits = x.iter().skip(1).fold(0u32, |max, v| max.max(v.to_bits() << 1));
+    let max_bits = motion.iter().fold(0u32, |max, v| max.max(v.to_bits() << 1));
     let exponent = ((max_bits >> 24) as i32).wrapping_sub(127);
     let k = 14i32.wrapping_sub(exponent).clamp(-K_LIMIT, K_LIMIT);
     let scale = pow2(k);
-    for (p, word) in out.iter_mut().enumerate() {
-        *word = pack(to_i16(motion(x, p, 0) * scale), to_i16(motion(x, p, 1) * scale));
+    // 24 full pairs, then coefficient 49 with the padding
+    let (pairs, odd) = motion.as_chunks::<2>();
+    let Some((last, words)) = out.split_last_mut() else { return k };
+    for (word, &[lo, hi]) in words.iter_mut().zip(pairs) {
+        *word = pack(to_i16(lo * scale), to_i16(hi * scale));
     }
+    *last = pack(odd.first().map_or(0, |&lo| to_i16(lo * scale)), 0);
     k
 }
 
 /// Step 2: the layer's motion-coefficient weights with their row shifts, widened to i16 pairs,
-/// output-major (word `[o][p]` holds `w[o][2p + 1]` and `w[o][2p + 2]`), the DC row in f32, and
-/// `E`, the largest row shift.
+/// output-major (word `[o][p]` holds `w[o][2p + 1]` and `w[o][2p + 2]`); returns `E`, the
+/// largest row shift.
 #[inline(always)]
-fn pack_weights(m: Int8Temporal<'_>) -> ([[u32; PAIRS]; FRAMES_IN], [f32; FRAMES_IN], i32) {
+fn pack_weights(m: Int8Temporal<'_>, words: &mut [[u32; PAIRS]; FRAMES_IN]) -> i32 {
     let (shifts, most) = row_shifts(m);
-    // `q[i][o] << (E − e[i])` for every output of row `i` (|q| ≤ 128, E − e ≤ 2: an i16); a
-    // missing row (the padding) is zero
-    let row = |i: usize| {
-        let lift = most.wrapping_sub(shifts.get(i).copied().unwrap_or(0));
-        move |o: usize| i16::from(m.weight.get(i).and_then(|r| r.get(o)).copied().unwrap_or(0)) << lift
-    };
-    let mut words = [[0u32; PAIRS]; FRAMES_IN];
+    // `q[i][o] << (E − e[i])` (|q| ≤ 128, E − e ≤ 2: an i16); the padding row is zero
+    let lift = |i: usize| u32::from(most.wrapping_sub(shifts.get(i).copied().unwrap_or(0)).unsigned_abs());
     for p in 0..PAIRS {
         let i = p.wrapping_mul(2).wrapping_add(1);
-        let (lo, hi) = (row(i), row(i.wrapping_add(1)));
-        for (o, column) in words.iter_mut().enumerate() {
+        let j = i.wrapping_add(1);
+        let (lo, hi) = (m.weight.get(i).unwrap_or(&ZERO_ROW), m.weight.get(j).unwrap_or(&ZERO_ROW));
+        let (lo_lift, hi_lift) = (lift(i), lift(j));
+        for ((column, &l), &h) in words.iter_mut().zip(lo).zip(hi) {
             if let Some(word) = column.get_mut(p) {
-                *word = pack(lo(o), hi(o));
+                *word = pack(i16::from(l) << lo_lift, i16::from(h) << hi_lift);
             }
         }
     }
-    let dc = core::array::from_fn(|o| dc_weight(m, o));
-    (words, dc, i32::from(most))
+    i32::from(most)
 }
 
 /// The layer's row shifts, clamped to `0..=MAX_ROW_SHIFT` (which the weight file guarantees
@@ -151,24 +171,31 @@ fn dc_weight(m: Int8Temporal<'_>, o: usize) -> f32 {
     q.wrapping_mul(256).wrapping_add(fine) as f32 * (scale * pow2(-8))
 }
 
-/// One temporal layer with int8 weights: `out[r] = m · a[r]` for each of the `R` rows,
-/// `[R][50] → [R][50]` (steps 1–4 above). Uses 8 KB of stack for the packed operands.
+/// One temporal layer with int8 weights: `out[f] = m · a[f]` for each of the 27 rows,
+/// `[27][50] → [27][50]` (steps 1–4 above), its packed operands in `scratch`.
 #[inline(never)]
-pub fn temporal<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
-    products::<R, TILE_ROWS, TILE_COLS>(m, a, out);
+pub fn temporal(
+    m: Int8Temporal<'_>,
+    a: &[[f32; FRAMES_IN]; FEATURES],
+    out: &mut [[f32; FRAMES_IN]; FEATURES],
+    scratch: &mut TemporalScratch,
+) {
+    products::<TILE_ROWS, TILE_COLS>(m, a, out, scratch);
 }
 
 /// Steps 1–4 in `TR × TC` register tiles.
 #[inline(always)]
-fn products<const R: usize, const TR: usize, const TC: usize>(
+fn products<const TR: usize, const TC: usize>(
     m: Int8Temporal<'_>,
-    a: &[[f32; FRAMES_IN]; R],
-    out: &mut [[f32; FRAMES_IN]; R],
+    a: &[[f32; FRAMES_IN]; FEATURES],
+    out: &mut [[f32; FRAMES_IN]; FEATURES],
+    TemporalScratch { weights, rows }: &mut TemporalScratch,
 ) {
-    const { assert!(R.is_multiple_of(TR)) };
-    let (weights, dc, most) = pack_weights(m);
-    let mut rows = [[0u32; PAIRS]; R];
-    let mut back = [0.0f32; R];
+    const { assert!(FEATURES.is_multiple_of(TR) && FRAMES_IN.is_multiple_of(TC)) };
+    let most = pack_weights(m, weights);
+    let scales: [f32; FRAMES_IN] = m.scales.map(bf16_to_f32);
+    let dc: [f32; FRAMES_IN] = core::array::from_fn(|o| dc_weight(m, o));
+    let mut back = [0.0f32; FEATURES];
     for ((packed, back), x) in rows.iter_mut().zip(back.iter_mut()).zip(a) {
         *back = pow2(quantize_row(x, packed).wrapping_add(most).wrapping_neg());
     }
@@ -176,34 +203,19 @@ fn products<const R: usize, const TR: usize, const TC: usize>(
     let (back_tiles, _) = back.as_chunks::<TR>();
     let (a_tiles, _) = a.as_chunks::<TR>();
     let (out_tiles, _) = out.as_chunks_mut::<TR>();
-    for (((x, back), a), out) in row_tiles.iter().zip(back_tiles).zip(a_tiles).zip(out_tiles) {
-        let x_dc: [f32; TR] = core::array::from_fn(|t| a.get(t).map_or(0.0, |row| row[0]));
-        row_tile::<TR, TC>(x, &weights, m.scales, &dc, back, &x_dc, out);
-    }
-}
-
-/// Steps 3 and 4 for `TR` rows and all 50 outputs, `TC` outputs at a time.
-#[inline(always)]
-fn row_tile<const TR: usize, const TC: usize>(
-    x: &[[u32; PAIRS]; TR],
-    weights: &[[u32; PAIRS]; FRAMES_IN],
-    scales: &[u16; FRAMES_IN],
-    dc: &[f32; FRAMES_IN],
-    back: &[f32; TR],
-    x_dc: &[f32; TR],
-    out: &mut [[f32; FRAMES_IN]; TR],
-) {
-    const { assert!(FRAMES_IN.is_multiple_of(TC)) };
     let (weight_tiles, _) = weights.as_chunks::<TC>();
     let (scale_tiles, _) = scales.as_chunks::<TC>();
     let (dc_tiles, _) = dc.as_chunks::<TC>();
-    for (j, ((w, s), dc)) in weight_tiles.iter().zip(scale_tiles).zip(dc_tiles).enumerate() {
-        let acc = tile::<TR, TC>(x, w);
-        let o0 = j.wrapping_mul(TC);
-        for (((out_row, acc_row), &back), &x_dc) in out.iter_mut().zip(&acc).zip(back).zip(x_dc) {
-            if let Some(dst) = out_row.get_mut(o0..).and_then(<[f32]>::first_chunk_mut::<TC>) {
-                for (((d, &sum), &scale), &dc) in dst.iter_mut().zip(acc_row).zip(s).zip(dc) {
-                    *d = (sum as f32 * bf16_to_f32(scale)) * back + x_dc * dc;
+    for (((x, &back), a), out) in row_tiles.iter().zip(back_tiles).zip(a_tiles).zip(out_tiles) {
+        let x_dc: [f32; TR] = core::array::from_fn(|t| a.get(t).map_or(0.0, |row| row[0]));
+        for (j, ((w, scale), dc)) in weight_tiles.iter().zip(scale_tiles).zip(dc_tiles).enumerate() {
+            let acc = tile::<TR, TC>(x, w);
+            let o0 = j.wrapping_mul(TC);
+            for (((out_row, acc_row), &back), &x_dc) in out.iter_mut().zip(&acc).zip(&back).zip(&x_dc) {
+                if let Some(dst) = out_row.get_mut(o0..).and_then(<[f32]>::first_chunk_mut::<TC>) {
+                    for (((d, &sum), &scale), &dc) in dst.iter_mut().zip(acc_row).zip(scale).zip(dc) {
+                        *d = (sum as f32 * scale) * back + x_dc * dc;
+                    }
                 }
             }
         }
@@ -212,9 +224,10 @@ fn row_tile<const TR: usize, const TC: usize>(
 
 /// The register tile: `acc[t][c] = Σ_p dual_mac(x[t][p], w[c][p])`, the 25 pairs written out
 /// (a loop over them makes LLVM keep an index and spill accumulators: the unrolled 3 × 2 tile
-/// is 125 loads and 300 multiply-adds with no stack traffic). Never inlined: inlined, LLVM hoists
+/// is 125 loads and 150 `smlad` with no stack traffic). Never inlined: inlined, LLVM hoists
 /// the operand that does not change across the caller's loop (75 row words) out of it and spills
-/// their halves to the stack, which costs more than the call.
+/// their halves to the stack, which costs more than the call; and step 4 stays in the caller,
+/// where its operands do not take the tile's registers.
 #[inline(never)]
 fn tile<const TR: usize, const TC: usize>(x: &[[u32; PAIRS]; TR], w: &[[u32; PAIRS]; TC]) -> [[i32; TC]; TR] {
     macro_rules! pairs {
@@ -228,7 +241,7 @@ fn tile<const TR: usize, const TC: usize>(x: &[[u32; PAIRS]; TR], w: &[[u32; PAI
     acc
 }
 
-/// One input pair `P` of a tile: `TR + TC` word loads, `2 · TR · TC` multiply-adds.
+/// One input pair `P` of a tile: `TR + TC` word loads, `TR · TC` `smlad`.
 #[inline(always)]
 fn pair<const TR: usize, const TC: usize, const P: usize>(
     acc: &mut [[i32; TC]; TR],
@@ -246,7 +259,7 @@ fn pair<const TR: usize, const TC: usize, const P: usize>(
 
 /// Steps 1–4 with a plain triple loop over unpacked i16 values: what [`temporal()`] must equal
 /// bit for bit (tests).
-pub fn reference<const R: usize>(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
+pub fn reference(m: Int8Temporal<'_>, a: &[[f32; FRAMES_IN]; FEATURES], out: &mut [[f32; FRAMES_IN]; FEATURES]) {
     let (shifts, most) = row_shifts(m);
     let e = |i: usize| i32::from(shifts.get(i).copied().unwrap_or(0));
     let most = i32::from(most);
@@ -327,12 +340,13 @@ mod tests {
             let mut want = [[0.0f32; 50]; 27];
             reference(m, &a, &mut want);
             let mut got = [[0.0f32; 50]; 27];
-            temporal(m, &a, &mut got);
+            temporal(m, &a, &mut got, &mut TemporalScratch::new());
             assert_eq!(got.map(|r| r.map(f32::to_bits)), want.map(|r| r.map(f32::to_bits)));
             let mut tiles = [[[0.0f32; 50]; 27]; 3];
-            products::<27, 3, 2>(m, &a, &mut tiles[0]);
-            products::<27, 9, 10>(m, &a, &mut tiles[1]);
-            products::<27, 27, 25>(m, &a, &mut tiles[2]);
+            let mut scratch = TemporalScratch::new();
+            products::<3, 2>(m, &a, &mut tiles[0], &mut scratch);
+            products::<9, 10>(m, &a, &mut tiles[1], &mut scratch);
+            products::<27, 25>(m, &a, &mut tiles[2], &mut scratch);
             assert!(tiles.iter().all(|t| t.map(|r| r.map(f32::to_bits)) == tiles[0].map(|r| r.map(f32::to_bits))));
         }
     }
@@ -354,7 +368,7 @@ mod tests {
         let (weight, scales, fine, shift) = (m.weight, m.scales, m.dc_fine, m.row_shift);
         let a = activations(11);
         let mut got = [[0.0f32; 50]; 27];
-        temporal(m, &a, &mut got);
+        temporal(m, &a, &mut got, &mut TemporalScratch::new());
         let gain = |i: usize| 0.5f64.powi(i32::from(shift[i]));
         for f in 0..27 {
             let row_max = (1..50).map(|i| f64::from(a[f][i]).abs()).fold(0.0, f64::max);

@@ -154,11 +154,17 @@ impl<E: Element> Block<E> {
 
     /// The temporal layer, `[R][50] → [R][50]`: the f32 kernel for f32 weights, the integer
     /// kernel ([`qmatmul::temporal`]: int16 activations, exact i32 sums) for int8 weights.
+    /// `scratch` holds the integer kernel's packed operands (unused with f32 weights).
     #[inline]
-    pub fn apply_temporal<const R: usize>(&self, input: &[[f32; FRAMES_IN]; R], out: &mut [[f32; FRAMES_IN]; R]) {
+    pub fn apply_temporal(
+        &self,
+        input: &[[f32; FRAMES_IN]; FEATURES],
+        out: &mut [[f32; FRAMES_IN]; FEATURES],
+        scratch: &mut qmatmul::TemporalScratch,
+    ) {
         let Matrix { weight, scales } = &self.temporal;
         match E::as_int8_temporal(weight, scales, &self.dc_fine, &self.row_shift) {
-            Some(int8) => qmatmul::temporal(int8, input, out),
+            Some(int8) => qmatmul::temporal(int8, input, out, scratch),
             None => self.temporal.apply(input, out),
         }
     }

@@ -62,11 +62,18 @@ fn main() -> ! {
     for case in &CASES {
         model_checks(&mut report, case, SCRATCH, ROLLOUT);
     }
+    instruction_checks(&mut report);
     let session = SESSION.write(Session::new(&PREDICTOR, &CLASSIFIER, StreamConfig::DEFAULT));
     stream_checks(&mut report, session, REPLY);
     measurements(SCRATCH, session, REPLY);
-    say!("{} passed, {} failed", report.passed, report.failed);
-    debug::exit(if report.failed == 0 { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    // Every check prints one line; one that silently stops running shows here.
+    let expected = 1 + CHECKS_PER_CASE * CASES.len() + INSTRUCTION_CHECKS + STREAM_EXPECT.len() + 1;
+    let complete = report.passed + report.failed == expected;
+    say!("{} passed, {} failed ({} checks expected)", report.passed, report.failed, expected);
+    if !complete {
+        say!("FAIL {} checks ran, {} expected", report.passed + report.failed, expected);
+    }
+    debug::exit(if report.failed == 0 && complete { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
     loop {
         cortex_m::asm::bkpt();
     }
@@ -125,6 +132,28 @@ fn first_difference(got: &[Frame], want: &[Bits]) {
 fn window_of(bits: &[Bits; FRAMES_IN]) -> Option<Window> {
     let frames: [Frame; FRAMES_IN] = core::array::from_fn(|k| bits[k].map(f32::from_bits));
     Window::new(frames).ok()
+}
+
+/// Checks [`model_checks`] makes per case: forward and rollout for both intentions, classifier,
+/// pipeline frames, pipeline steps.
+const CHECKS_PER_CASE: usize = 7;
+
+/// Checks [`instruction_checks`] makes.
+const INSTRUCTION_CHECKS: usize = 2;
+
+/// The DSP and FPU instructions of `intentmotion-dsp` against their portable twins, on every
+/// corner input the crate lists: what lets the host compute the firmware's bits.
+fn instruction_checks(report: &mut Report) {
+    use intentmotion_dsp::{corners, portable};
+    let smlad = corners::SMLAD.iter().all(|&(x, y, acc)| {
+        black_box(intentmotion_dsp::smlad(black_box(x), black_box(y), black_box(acc))) == portable::smlad(x, y, acc)
+    });
+    report.check(format_args!("smlad equals its portable twin on {} inputs", corners::SMLAD.len()), smlad);
+    let vsqrt = corners::VSQRT.iter().all(|&x| {
+        let (got, want) = (black_box(intentmotion_dsp::vsqrt(black_box(x))), portable::vsqrt(x));
+        got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan())
+    });
+    report.check(format_args!("vsqrt equals its portable twin on {} inputs", corners::VSQRT.len()), vsqrt);
 }
 
 fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout: &mut RolloutScratch) {
@@ -253,7 +282,8 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     let z: [[f32; FRAMES_IN]; FEATURES] = core::array::from_fn(|f| core::array::from_fn(|k| window.frames()[k][f]));
     let block = &PREDICTOR.backbone.blocks[0];
     let mut u = [[0.0f32; FRAMES_IN]; FEATURES];
-    measure::counted(|| block.apply_temporal(black_box(&z), &mut u));
+    let mut packed = intentmotion::qmatmul::TemporalScratch::new();
+    measure::counted(|| block.apply_temporal(black_box(&z), &mut u, &mut packed));
     let mut z = z;
     measure::counted(|| intentmotion::norm::add_layer_norm(black_box(&mut z), &u, &block.alpha, &block.beta));
     // What a pipeline command costs when the classifier's verdict is reused (`with_classifier_every`).
