@@ -29,3 +29,9 @@ mod tables {
 pub use tables::{
     CLASSIFIER, CLASSIFIER_CRC32, CLASSIFIER_SOURCE, PREDICTOR, PREDICTOR_CRC32, PREDICTOR_SOURCE, Storage,
 };
+
+/// The README's Rust example, compiled and run as a doc test (`cargo test --doc`) so that the
+/// front page's firmware snippet keeps compiling against the API.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeExample;

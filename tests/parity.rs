@@ -14,6 +14,7 @@ use intentmotion::{
     Window,
 };
 use intentmotion_trainer::import::{ImportedModel, import};
+use intentmotion_trainer::metrics::{max_abs_difference, worst};
 use intentmotion_trainer::pth::read_state_dict;
 use serde_json::Value;
 
@@ -69,11 +70,11 @@ fn intention(v: &Value) -> Intention {
     Intention::from_label(v.as_u64().unwrap_or(u64::MAX) as usize).unwrap_or_else(|| panic!("bad label {v}"))
 }
 
-/// Max |ours − golden|; panics on a length mismatch.
+/// Max |ours − golden|, a NaN on either side counting as infinite; panics on a length mismatch.
 fn max_error(ours: &[f32], golden: &Value) -> f64 {
     let want = numbers(golden);
     assert_eq!(ours.len(), want.len(), "length mismatch");
-    ours.iter().zip(&want).map(|(&a, &b)| (f64::from(a) - b).abs()).fold(0.0, f64::max)
+    max_abs_difference(ours.iter().zip(&want).map(|(&a, &b)| (f64::from(a), b)))
 }
 
 fn flat(frames: &[Frame]) -> Vec<f32> {
@@ -86,14 +87,14 @@ struct Worst(Vec<(&'static str, f64, f64)>);
 impl Worst {
     fn record(&mut self, what: &'static str, error: f64, tolerance: f64) {
         match self.0.iter_mut().find(|(w, _, _)| *w == what) {
-            Some(entry) => entry.1 = entry.1.max(error),
+            Some(entry) => entry.1 = worst(entry.1, error),
             None => self.0.push((what, error, tolerance)),
         }
     }
 
     fn check(self) {
         for (what, error, tolerance) in &self.0 {
-            println!("parity {what}: max error {error:.3e} (tolerance {tolerance:.0e})");
+            println!("parity {what}: max error {error:.3e} (tolerance {tolerance:.1e})");
         }
         for (what, error, tolerance) in self.0 {
             assert!(error <= tolerance, "{what}: max error {error:e} exceeds {tolerance:e}");
@@ -126,15 +127,17 @@ fn predictor_matches_golden_forward_and_rollout() {
 }
 
 /// The int8 model is not bit-parity; its deviation from the golden f64 outputs is printed and
-/// bounded as a regression guard. The golden inputs lie outside the training data (standing
-/// poses that the model drifts at ~1 m/s), which amplifies the quantization error: measured
-/// 4.1 cm per forward, 9.6 cm over a rollout. The int8 cost on real data is measured by the
-/// trainer's evaluation.
+/// bounded as a regression guard, each bound about 15 % above what it measures. The golden
+/// inputs lie outside the training data (standing poses that the model drifts at ~1 m/s), which
+/// amplifies the quantization error: measured 3.10 cm per forward, 7.01 cm over a rollout, 0.201
+/// on the classifier's logits, every class as the golden one. The int8 cost on real data is
+/// measured by the trainer's evaluation.
 #[test]
 #[cfg_attr(not(feature = "shared-data"), ignore = "needs ../shared: cargo test --features shared-data")]
 fn int8_models_stay_close_to_golden() {
-    const INT8_FORWARD_BOUND_M: f64 = 0.06;
-    const INT8_ROLLOUT_BOUND_M: f64 = 0.15;
+    const INT8_FORWARD_BOUND_M: f64 = 0.035;
+    const INT8_ROLLOUT_BOUND_M: f64 = 0.08;
+    const INT8_LOGIT_BOUND: f64 = 0.23;
     let golden_p = golden("predictor_best_model.json");
     let golden_c = golden("classifier_classifier_best.json");
     let predictor = Box::new(predictor().quantize());
@@ -162,15 +165,10 @@ fn int8_models_stay_close_to_golden() {
         let class =
             classifier.classify(&window(case), EndEffector::UNKNOWN, &mut forward).expect("a world-frame classifier");
         same_class += usize::from(class.intention == intention(&case["forward"]["predicted_class"]));
-        worst.record("int8 classifier logits", max_error(&class.logits, &case["forward"]["logits"]), f64::INFINITY);
+        worst.record("int8 classifier logits", max_error(&class.logits, &case["forward"]["logits"]), INT8_LOGIT_BOUND);
     }
     println!("parity int8 classifier: {same_class}/{} classes as golden", cases.len());
-    assert!(
-        same_class + 1 >= cases.len(),
-        "int8 classifier changed {} of {} classes",
-        cases.len() - same_class,
-        cases.len()
-    );
+    assert_eq!(same_class, cases.len(), "the int8 classifier changed a class");
     worst.check();
 }
 

@@ -171,8 +171,6 @@ mod tests {
         Window::new(frames).unwrap()
     }
 
-    /// A one-shot model's 25 frames are one forward pass, and its first 10 equal its 10-frame
-    /// forward bit for bit; a 10-frame model's rollout is 3 forwards.
     /// A backbone runs its first `depth` blocks only: whatever the blocks beyond hold, its output
     /// is the output of the same weights with those blocks zeroed (a zero block is the identity).
     #[test]
@@ -226,6 +224,8 @@ mod tests {
         }
     }
 
+    /// A one-shot model's 25 frames are one forward pass, and its first 10 equal its 10-frame
+    /// forward bit for bit; a 10-frame model's rollout is 3 forwards.
     #[test]
     fn one_shot_and_rollout_horizons() {
         let (w, mut scratch) = (window(), Box::new(RolloutScratch::new()));
@@ -233,10 +233,37 @@ mod tests {
         let all = one_shot.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
         let first = one_shot.forward(&w, Intention::NonCollaborative, None, &mut scratch.forward).unwrap();
         assert_eq!(all[..FRAMES_OUT], first[..]);
-        assert_eq!(all, one_shot.one_shot(w.frames(), [0.0; 3], Intention::NonCollaborative, &mut scratch.forward));
         let ten = busy(Horizon::Rollout);
         let rolled = ten.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
         assert_eq!(rolled[..FRAMES_OUT], first[..], "same weights, same first forward");
         assert_ne!(rolled[FRAMES_OUT..], all[FRAMES_OUT..], "steps 2 and 3 slide the window");
+    }
+
+    /// A one-shot model whose only weights are fc_out's bias `b` adds `b` to every DCT row of a
+    /// zero motion, so frame `t` of its 25 is the last frame + `b · Σ_k IDCT[t][k]`: checked
+    /// against the orthonormal 50-point inverse DCT computed here in f64, which none of the
+    /// model's tables are made from.
+    #[test]
+    fn a_one_shot_model_predicts_25_frames_of_the_inverse_dct() {
+        let mut p = Box::new(PredictorWeights::<f32>::zeroed(false));
+        p.horizon = Horizon::OneShot;
+        p.backbone.fc_out.bias = core::array::from_fn(|f| 0.01 * (f as f32 - 13.0));
+        let w = window();
+        let got = p.rollout(&w, Intention::Collaborative, None, &mut RolloutScratch::new()).unwrap();
+        assert_eq!(got.len(), ROLLOUT_FRAMES);
+        let n = FRAMES_IN as f64;
+        for (t, frame) in got.iter().enumerate() {
+            let row_sum: f64 = (0..FRAMES_IN)
+                .map(|k| {
+                    let c = if k == 0 { (1.0 / n).sqrt() } else { (2.0 / n).sqrt() };
+                    c * (core::f64::consts::PI * (2 * t + 1) as f64 * k as f64 / (2.0 * n)).cos()
+                })
+                .sum();
+            for f in 0..FEATURES {
+                let want = f64::from(w.frames()[FRAMES_IN - 1][f]) + f64::from(p.backbone.fc_out.bias[f]) * row_sum;
+                let error = (f64::from(frame[f]) - want).abs();
+                assert!(error < 1e-5, "frame {t} feature {f}: {} vs {want}", frame[f]);
+            }
+        }
     }
 }

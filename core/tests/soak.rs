@@ -167,15 +167,15 @@ struct Counts {
 /// Resident anonymous memory (heap and stack; `RssAnon` in `/proc/self/status`), kB. Not the
 /// whole resident set: that also counts the pages of the test binary's code as each path first
 /// runs, about 1 MB for an unoptimised build, which says nothing about the state growing.
+/// Panics where it cannot be read, so that the memory bound never holds for want of a figure.
 fn resident_kb() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|line| line.strip_prefix("RssAnon:"))
-                .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-        })
-        .unwrap_or(0)
+    let status = std::fs::read_to_string("/proc/self/status")
+        .unwrap_or_else(|e| panic!("the soak's memory bound needs /proc/self/status (Linux): {e}"));
+    status
+        .lines()
+        .find_map(|line| line.strip_prefix("RssAnon:"))
+        .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .unwrap_or_else(|| panic!("no RssAnon line in /proc/self/status"))
 }
 
 /// A plain `main` (`harness = false` in Cargo.toml): libtest's own threads allocate (e.g. its

@@ -117,9 +117,10 @@ budget "right hand, whole millimetres, frames 5,10,15,20,25, 115200 Bd" 100 --un
 # host Session fed the bytes the firmware received (each damaged line answered with an error reply
 # or the right answer to what arrived; nothing missing). The client must end on its own (no hang)
 # and, the faults being errors, with exit status 1 and errors in its summary. Twice: plain lines
-# (a digit changed into another digit is a valid frame: the client sees mismatches), then
-# checksummed lines (`--checksum`), where every damaged line must be refused: 0 mismatches.
-faults() { # LABEL MISMATCHES(any|none) [client options]
+# (a digit changed into another digit is a valid frame: the client must see mismatches, which
+# shows its comparison firing), then checksummed lines (`--checksum`), where every damaged line
+# must be refused: 0 mismatches.
+faults() { # LABEL MISMATCHES(some|none) [client options]
   local label=$1 mismatches=$2
   shift 2
   proxy_port=$(free_port)
@@ -140,17 +141,20 @@ faults() { # LABEL MISMATCHES(any|none) [client options]
   echo "$(grep -c '^fault proxy: line' "$log/proxy.err" || true) faults injected; $(cat "$log/proxy.out")"
   local clean=yes
   if [ "$mismatches" = none ] && ! tail -1 "$log/out" | grep -q ', 0 mismatches;'; then clean=no; fi
+  local fired=yes
+  if [ "$mismatches" = some ] && ! tail -1 "$log/out" | grep -q ', [1-9][0-9]* mismatches;'; then fired=no; fi
   if [ "$status" -ne 1 ] || ! tail -1 "$log/out" | grep -q ' replies, [1-9][0-9]* errors, ' || [ "$proxy_status" -ne 0 ] ||
-    [ "$clean" = no ]; then
+    [ "$clean" = no ] || [ "$fired" = no ]; then
     [ "$status" -eq 124 ] && echo "e2e: the client hung behind the fault proxy"
     [ "$clean" = no ] && echo "e2e: a damaged checksummed line was answered as if it were right"
+    [ "$fired" = no ] && echo "e2e: damaged plain lines gave no mismatch: the comparison did not fire"
     head -20 "$log/err"
     tail -20 "$log/proxy.err"
     echo "e2e: faults on the wire, $label, FAILED (client exit $status, proxy exit $proxy_status)"
     exit 1
   fi
 }
-faults "plain lines" any
+faults "plain lines" some
 faults "checksummed lines" none --checksum
 kill -0 "$qemu_pid" 2>/dev/null || { echo "e2e: QEMU died"; cat "$log/qemu.log"; exit 1; }
 

@@ -1,14 +1,22 @@
 //! The UART protocol as the firmware runs it: received bytes → `LineBuffer` → `Session::handle_line`.
 //!
 //! Input: byte 0 picks the setup (bit 0: start with 50 valid frames, so commands reach the
-//! models; bit 1: a non-default `StreamConfig` from bits 2..8), the rest is the received byte
-//! stream. Checked for every line, against an independent `FrameStream` fed the same requests:
+//! models; bit 1: a non-default `StreamConfig` from bits 2..8), byte 1 the models' input frames
+//! (bit 0: the predictor sees its window from the end effector; bits 1–2: the classifier's
+//! world, end-effector or gripper-path frame; bit 3: the 50 starting frames carry an end
+//! effector), the rest is the received byte stream. Checked for every line, against an
+//! independent `FrameStream` fed the same requests:
 //! - the reply fits `REPLY_CAPACITY`, is one line of valid JSON;
 //! - an error reply leaves the session's stream exactly as it was (bitwise `PartialEq`), and
 //!   its code is the one the request's own error has;
 //! - an accepted frame does to the session what it does to the independent stream;
 //! - predictions and classifications are the (known) outputs of the test models: the zero
-//!   predictor repeats the window's last frame, the classifier's logits are its bias [0, 1];
+//!   predictor repeats the window's last frame, the classifier's logits are its bias [0, 1],
+//!   whatever frame they see the window in; a model of the end effector's frame answers
+//!   `no_end_effector` when the last frame carried none, one of the gripper's path
+//!   `no_end_effector_path` when a frame of the window carried none;
+//! - a frame line that `serde_json` reads as `{"t", "joints", "valid"?, "ee"?}` with plausible
+//!   values is the request `Request::parse` makes of it (an independent reading of the line);
 //! - a prediction with reply options (`select`, `horizons`, `decimals`, `unit`) has one row per
 //!   chosen horizon, x y z per chosen joint, each number the value (× 1000 in millimetres) to
 //!   within half its last decimal.
@@ -24,7 +32,10 @@ use intentmotion_core::protocol::{
     write_reply,
 };
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
-use intentmotion_core::{ClassifierWeights, FRAMES_IN, FRAMES_OUT, Intention, PredictorWeights, ROLLOUT_FRAMES};
+use intentmotion_core::{
+    ClassifierWeights, EndEffectorError, FRAMES_IN, FRAMES_OUT, InputFrame, Intention, PLAUSIBLE_LIMIT_M,
+    PredictorWeights, ROLLOUT_FRAMES,
+};
 use intentmotion_fuzz::{Seeds, frame_line, install_seeds, skeleton};
 use libfuzzer_sys::fuzz_target;
 
@@ -38,13 +49,30 @@ struct Models {
     classifier: Box<ClassifierWeights<f32>>,
 }
 
-fn models() -> &'static Models {
-    static MODELS: OnceLock<Models> = OnceLock::new();
-    MODELS.get_or_init(|| {
-        let mut classifier = Box::new(ClassifierWeights::zeroed());
-        classifier.head.logits.bias = [0.0, 1.0];
-        Models { predictor: Box::new(PredictorWeights::zeroed(true)), classifier }
-    })
+/// The predictor's input frames, then the classifier's.
+const PREDICTOR_FRAMES: [InputFrame; 2] = [InputFrame::World, InputFrame::EndEffector];
+const CLASSIFIER_FRAMES: [InputFrame; 4] =
+    [InputFrame::World, InputFrame::EndEffector, InputFrame::GripperPath, InputFrame::World];
+
+/// The test models for byte 1 of the input: zero weights seeing their windows in the frames it
+/// picks (the classifier's logits are its bias).
+fn models(select: u8) -> &'static Models {
+    static MODELS: OnceLock<Vec<Models>> = OnceLock::new();
+    let all = MODELS.get_or_init(|| {
+        let mut all = Vec::new();
+        for classifier_frame in CLASSIFIER_FRAMES {
+            for predictor_frame in PREDICTOR_FRAMES {
+                let mut classifier = Box::new(ClassifierWeights::zeroed());
+                classifier.head.logits.bias = [0.0, 1.0];
+                classifier.backbone.input = classifier_frame;
+                let mut predictor = Box::new(PredictorWeights::zeroed(true));
+                predictor.backbone.input = predictor_frame;
+                all.push(Models { predictor, classifier });
+            }
+        }
+        all
+    });
+    &all[usize::from(select & 7)]
 }
 
 fn seeds() -> Seeds {
@@ -68,10 +96,23 @@ fn seeds() -> Seeds {
         r#"{"cmd":"predict","unit":"mm","decimals":2,"horizons":[10]}"#,
     ];
     let all = commands.join("\n");
-    seeds.push(("cold-stream".into(), [b"\x00".as_slice(), stream.as_bytes(), all.as_bytes()].concat()));
+    seeds.push(("cold-stream".into(), [b"\x00\x00".as_slice(), stream.as_bytes(), all.as_bytes()].concat()));
     for (i, cmd) in commands.iter().enumerate() {
         let next = frame_line(33 * 50, &skeleton(50), Some(ALL_JOINTS & !(1 << 6)));
-        seeds.push((format!("warm-{i}"), format!("\x01{next}\n{cmd}\n").into_bytes()));
+        seeds.push((format!("warm-{i}"), format!("\x01\x00{next}\n{cmd}\n").into_bytes()));
+    }
+    // Every input frame of both models, with and without end effectors in the frames.
+    let with_ee = |k: usize| {
+        let line = frame_line(33 * k as u64, &skeleton(k), None);
+        format!("{},\"ee\":[0.5,-0.3,1.2]}}", line.trim_end_matches('}'))
+    };
+    for select in 0u8..16 {
+        let next = if select & 8 != 0 { with_ee(50) } else { frame_line(33 * 50, &skeleton(50), None) };
+        let cmds = [r#"{"cmd":"predict","frames":25}"#, r#"{"cmd":"classify"}"#, r#"{"cmd":"predict","intention":0}"#];
+        seeds.push((
+            format!("frames-{select}"),
+            [&[1, select][..], format!("{next}\n{}\n", cmds.join("\n")).as_bytes()].concat(),
+        ));
     }
     let bad = [
         "{\"t\":1700,\"joints\":[NaN,1,2]}",
@@ -92,7 +133,7 @@ fn seeds() -> Seeds {
         "{\"t\":1701,\"joints\":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],\"ee\":[0.5,30]}",
         "{\"cmd\":\"classify\",\"ee\":[0,0,1]}",
     ];
-    seeds.push(("bad-lines".into(), format!("\x01{}\n", bad.join("\r\n")).into_bytes()));
+    seeds.push(("bad-lines".into(), format!("\x01\x00{}\n", bad.join("\r\n")).into_bytes()));
     // Checksummed lines (`*hhhhhhhh`): right, wrong, upper-case, and a checksum on a bad line.
     let sealed = |line: &str| format!("{line}*{:08x}", crc32_bitwise(line.as_bytes()));
     let next = frame_line(33 * 50, &skeleton(50), None);
@@ -104,9 +145,9 @@ fn seeds() -> Seeds {
         sealed(r#"{"cmd":"predict","decimals":9}"#),
         r#"{"cmd":"reset"}*c6e6486"#.to_string(),
     ];
-    seeds.push(("checksummed".into(), format!("\x01{}\n", checked.join("\n")).into_bytes()));
+    seeds.push(("checksummed".into(), format!("\x01\x00{}\n", checked.join("\n")).into_bytes()));
     seeds.push(("gap-and-long-line".into(), {
-        let mut s = format!("\x05{}\n", frame_line(10_000, &skeleton(60), Some(3)));
+        let mut s = format!("\x05\x00{}\n", frame_line(10_000, &skeleton(60), Some(3)));
         s.push_str(&"7".repeat(LINE_CAPACITY + 10));
         s.push_str("\n{\"cmd\":\"classify\"}\n");
         s.into_bytes()
@@ -157,13 +198,13 @@ fn split_checksum(line: &[u8]) -> (&[u8], Option<u32>) {
 /// What the session must answer, computed from `shadow` (the independent stream) alone;
 /// updates `shadow` as the session must have updated its stream. A checksummed line's reply
 /// carries the CRC-32 of its text.
-fn expected_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
+fn expected_reply(line: &[u8], shadow: &mut FrameStream, models: &Models) -> Vec<u8> {
     let (body, sent) = split_checksum(line);
     let mut reply = match sent {
         Some(sent) if sent != crc32_bitwise(body) => {
             reply_of(&Err(ProtocolError::BadChecksum { sent, computed: crc32_bitwise(body) }))
         }
-        _ => expected_plain_reply(body, shadow),
+        _ => expected_plain_reply(body, shadow, models),
     };
     if sent.is_some() {
         let text = reply.len() - 1;
@@ -174,9 +215,13 @@ fn expected_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
 }
 
 /// [`expected_reply`] of a line without checksum.
-fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
-    let classifier_logits = models().classifier.head.logits.bias;
-    let request = match Request::parse(line) {
+fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream, models: &Models) -> Vec<u8> {
+    let classifier_logits = models.classifier.head.logits.bias;
+    let parsed = Request::parse(line);
+    if let Some(frame) = independent_frame(line) {
+        assert_eq!(parsed, Ok(frame), "serde_json and Request::parse read the frame line differently");
+    }
+    let request = match parsed {
         Ok(request) => request,
         Err(error) => return reply_of(&Err(error)),
     };
@@ -198,6 +243,24 @@ fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
             let last = window.frames()[FRAMES_IN - 1].map(|v| v + 0.0);
             // The classifier's logits are its bias: always intention 1.
             let chosen = Intention::NonCollaborative;
+            // What each model needs of the end effector, from the stream alone.
+            let has_last = shadow.last_end_effector().is_some();
+            let has_path = shadow.end_effector_path().is_some();
+            let classifier_error = match models.classifier.backbone.input {
+                InputFrame::World => None,
+                InputFrame::EndEffector => (!has_last).then_some(EndEffectorError::NoEndEffector),
+                InputFrame::GripperPath => (!has_path).then_some(EndEffectorError::NoEndEffectorPath),
+            };
+            let predictor_error = (models.predictor.backbone.input != InputFrame::World && !has_last)
+                .then_some(EndEffectorError::NoEndEffector);
+            let needs = match query {
+                Query::Classify => classifier_error,
+                Query::Predict { intention: None, .. } => classifier_error.or(predictor_error),
+                Query::Predict { intention: Some(_), .. } => predictor_error,
+            };
+            if let Some(error) = needs {
+                return reply_of(&Err(ProtocolError::EndEffector(error)));
+            }
             match query {
                 Query::Classify => reply_of(&Ok(Response::Classification(intentmotion_core::Classification {
                     intention: chosen,
@@ -214,6 +277,39 @@ fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream) -> Vec<u8> {
             }
         }
     }
+}
+
+/// The request a frame line is, read with `serde_json` instead of `Request::parse`: only for a
+/// line that is exactly one object of `t` (an integer), `joints` (27 numbers), optional `valid`
+/// (a 9-bit mask) and optional `ee` (3 numbers), every number finite, within
+/// ±`PLAUSIBLE_LIMIT_M` and an exact f32; `None` for anything else (left to the other checks).
+fn independent_frame(line: &[u8]) -> Option<Request> {
+    let value: serde_json::Value = serde_json::from_slice(line).ok()?;
+    let object = value.as_object()?;
+    if object.keys().any(|k| !["t", "joints", "valid", "ee"].contains(&k.as_str())) {
+        return None;
+    }
+    let numbers = |v: &serde_json::Value, n: usize| -> Option<Vec<f32>> {
+        let items = v.as_array()?;
+        let values: Vec<f32> = items
+            .iter()
+            .map(|x| x.as_f64().filter(|x| x.abs() <= f64::from(PLAUSIBLE_LIMIT_M)).map(|x| x as f32))
+            .collect::<Option<_>>()?;
+        // only numbers whose text is an f32 exactly (no rounding question between the readers)
+        let exact = items.iter().zip(&values).all(|(x, &v)| x.as_f64() == Some(f64::from(v)));
+        (values.len() == n && exact).then_some(values)
+    };
+    let timestamp = object.get("t")?.as_u64()?;
+    let joints: [f32; 27] = numbers(object.get("joints")?, 27)?.try_into().ok()?;
+    let valid = match object.get("valid") {
+        None => ALL_JOINTS,
+        Some(v) => u16::try_from(v.as_u64()?).ok().filter(|&m| m <= ALL_JOINTS)?,
+    };
+    let end_effector = match object.get("ee") {
+        None => None,
+        Some(v) => Some(<[f32; 3]>::try_from(numbers(v, 3)?).ok()?),
+    };
+    Some(Request::Frame { timestamp, joints, valid, end_effector })
 }
 
 /// Checks a prediction reply against its options on their own terms: one row per chosen
@@ -240,19 +336,21 @@ fn check_compact(reply: &[u8], last: &intentmotion_core::Frame, len: usize, form
 }
 
 fuzz_target!(init: install_seeds(seeds), |data: &[u8]| {
-    let Some((&mode, bytes)) = data.split_first() else {
+    let [mode, select, bytes @ ..] = data else {
         return;
     };
-    let m = models();
+    let (mode, select) = (*mode, *select);
+    let m = models(select);
     let config = config(mode);
     let mut session = Box::new(Session::new(&*m.predictor, &*m.classifier, config));
     let mut shadow = FrameStream::new(config);
     if mode & 1 != 0 {
         for k in 0..FRAMES_IN {
             let t = 33 * k as u64;
-            let request = Request::Frame { timestamp: t, joints: skeleton(k), valid: ALL_JOINTS, end_effector: None };
+            let ee = (select & 8 != 0).then_some([0.5, -0.3, 1.2]);
+            let request = Request::Frame { timestamp: t, joints: skeleton(k), valid: ALL_JOINTS, end_effector: ee };
             session.execute(request).expect("a valid frame is accepted");
-            shadow.push(t, &skeleton(k), ALL_JOINTS).expect("a valid frame is accepted");
+            shadow.push_with_end_effector(t, &skeleton(k), ALL_JOINTS, ee).expect("a valid frame is accepted");
         }
     }
     let mut lines = LineBuffer::<LINE_CAPACITY>::new();
@@ -274,7 +372,7 @@ fuzz_target!(init: install_seeds(seeds), |data: &[u8]| {
             }
             Ok(line) => {
                 assert!(line.len() <= LINE_CAPACITY && !line.is_empty() && !line.contains(&b'\n'));
-                let expected = expected_reply(line, &mut shadow);
+                let expected = expected_reply(line, &mut shadow, m);
                 let n = session.handle_line(line, &mut buf).expect("every reply fits REPLY_CAPACITY");
                 (buf[..n].to_vec(), expected)
             }

@@ -21,6 +21,18 @@ pub const THRESHOLDS_M: [f64; 5] = [0.10, 0.20, 0.30, 0.35, 0.40];
 /// Frames of the short-horizon summary.
 pub const SHORT_HORIZON: usize = 10;
 
+/// The larger of two errors, a NaN counting as infinitely large: `worst(0.0, NaN)` is `∞`,
+/// where `f64::max(0.0, NaN)` is 0 and would let a model that returns NaN pass any tolerance.
+pub fn worst(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() { f64::INFINITY } else { a.max(b) }
+}
+
+/// The largest `|a − b|` over `pairs` ([`worst`]: NaN on either side counts as infinite; 0 for
+/// no pairs). Comparisons of a model's output with a reference fold their errors with it.
+pub fn max_abs_difference(pairs: impl IntoIterator<Item = (f64, f64)>) -> f64 {
+    pairs.into_iter().map(|(a, b)| (a - b).abs()).fold(0.0, worst)
+}
+
 /// L2 distance of joint `j` between two frames.
 pub fn joint_error(a: &Frame, b: &Frame, j: usize) -> f64 {
     (0..3).map(|axis| f64::from(a[3 * j + axis] - b[3 * j + axis]).powi(2)).sum::<f64>().sqrt()

@@ -106,6 +106,13 @@ pub fn raw_verdicts<E: Element>(
         .collect()
 }
 
+/// The verdicts of a classifier that runs on every `every`-th window only: window `k` gets
+/// window `k − k % every`'s (every one its own for `every` ≤ 1).
+pub fn held(raw: &[Intention], every: usize) -> Vec<Intention> {
+    let every = every.max(1);
+    (0..raw.len()).map(|k| raw[k - k % every]).collect()
+}
+
 /// Scores `trial`'s raw verdicts (see [`raw_verdicts`]) through the filter of `hold`.
 pub fn score(trial: &Trial, raw: &[Intention], hold: u8) -> TrialTiming {
     let mut filter = VerdictFilter::new(hold);
@@ -153,7 +160,9 @@ pub fn summarise(timings: &[TrialTiming], hold: u8) -> TimingReport {
 }
 
 /// Streams every trial of `trials` through `classifier` (on `threads` threads) and summarises
-/// the verdicts once per hold of `holds`.
+/// the verdicts once per hold of `holds`. With `every` above 1 the classifier runs once per
+/// `every` frames, as `Session::with_classifier_every` runs it: the window starting at frame `s`
+/// of its trial gets the verdict of the window starting at `s − s % every`.
 ///
 /// # Errors
 /// A window that is not a valid model input: the trial, its last frame, the error.
@@ -162,6 +171,7 @@ pub fn intention_timing<E: Element>(
     classifier: &ClassifierWeights<E>,
     holds: &[u8],
     threads: usize,
+    every: usize,
 ) -> Result<Vec<TimingReport>, String> {
     let chunk = trials.len().div_ceil(threads.max(1)).max(1);
     let raw: Vec<Vec<Intention>> = std::thread::scope(|scope| {
@@ -185,6 +195,7 @@ pub fn intention_timing<E: Element>(
         }
         Ok::<_, String>(all)
     })?;
+    let raw: Vec<Vec<Intention>> = raw.iter().map(|r| held(r, every)).collect();
     Ok(holds
         .iter()
         .map(|&hold| {
@@ -236,6 +247,16 @@ mod tests {
         assert_eq!(score(&trial, &raw, 1), timing(Some(55), Some(50), 3));
         assert_eq!(score(&trial, &raw, 2), timing(Some(55), Some(54), 1));
         assert_eq!(score(&trial, &raw, 2).delay(), Some(-1));
+    }
+
+    #[test]
+    fn a_verdict_is_held_between_the_classified_windows() {
+        use Intention::{Collaborative as C, NonCollaborative as N};
+        let raw = [C, N, N, C, N, N, N];
+        assert_eq!(held(&raw, 1), raw);
+        assert_eq!(held(&raw, 0), raw);
+        assert_eq!(held(&raw, 3), [C, C, C, C, C, C, N]);
+        assert_eq!(held(&raw, 2), [C, C, N, N, N, N, N]);
     }
 
     #[test]

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use intentmotion_trainer::metrics::max_abs_difference;
 use serde_json::Value;
 
 const BIN: &str = env!("CARGO_BIN_EXE_intentmotion");
@@ -322,7 +323,7 @@ fn import_pth_then_predict_and_classify_reproduce_golden_case() {
     let ours: Vec<f64> = stdout.split([',', '\n']).filter(|t| !t.is_empty()).map(|t| t.parse().unwrap()).collect();
     let want = numbers(&run0["forward"]);
     assert_eq!(ours.len(), want.len());
-    let worst = ours.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let worst = max_abs_difference(ours.iter().copied().zip(want.iter().copied()));
     println!("predict vs golden: max error {worst:e} m");
     assert!(worst < 2e-5);
 
@@ -332,7 +333,7 @@ fn import_pth_then_predict_and_classify_reproduce_golden_case() {
     let stdout = ok(&["classify", "--weights", s(&classifier), "--window", s(&window)]);
     let logits: Vec<f64> = stdout.lines().next().unwrap().split(',').skip(1).map(|t| t.parse().unwrap()).collect();
     let want = numbers(&case["forward"]["logits"]);
-    let worst = logits.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let worst = max_abs_difference(logits.iter().copied().zip(want.iter().copied()));
     println!("classify vs golden: max logit error {worst:e}");
     assert!(worst < 5e-5);
     assert!(stdout.contains(&format!("class,{}", case["forward"]["predicted_class"])), "{stdout}");

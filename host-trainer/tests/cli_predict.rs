@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use intentmotion_trainer::metrics::max_abs_difference;
+
 fn intentmotion(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_intentmotion")).args(args).output().unwrap_or_else(|e| panic!("spawn: {e}"))
 }
@@ -277,7 +279,7 @@ fn golden_case_from_the_command_line() {
             let ours: Vec<f64> = stdout_rows(&out).iter().flatten().filter_map(|v| v.parse().ok()).collect();
             let want = numbers(&run[key]);
             assert_eq!(ours.len(), want.len());
-            let worst = ours.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let worst = max_abs_difference(ours.iter().copied().zip(want.iter().copied()));
             println!("cli predict intention {intention} {key}: max error {worst:.2e} m");
             assert!(worst <= 2e-5, "{key}: {worst}");
         }
@@ -292,7 +294,7 @@ fn golden_case_from_the_command_line() {
     let lines: Vec<&str> = text.lines().collect();
     let logits: Vec<f64> = lines[0].split(',').skip(1).filter_map(|v| v.parse().ok()).collect();
     let want = numbers(&case["forward"]["logits"]);
-    let worst = logits.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let worst = max_abs_difference(logits.iter().copied().zip(want.iter().copied()));
     println!("cli classify logits: max error {worst:.2e}");
     assert!(worst <= 5e-5 && logits.len() == 2, "{logits:?} vs {want:?}");
     assert_eq!(lines[1], format!("class,{}", case["forward"]["predicted_class"]));

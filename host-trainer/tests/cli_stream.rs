@@ -1,6 +1,7 @@
 //! `intentmotion stream` against an in-process device: a TCP server answering with the host
 //! `Session` on the committed weights, as the board firmware does over its USART. Checks the
-//! prediction lines, the summary, the comparison with `--reference-*`, and a dropped link.
+//! prediction lines, the summary, the comparison with `--reference-*` (and that it fires on a
+//! device whose weights differ), and a dropped link.
 
 use std::io::{Read, Write};
 use std::net::TcpListener;
@@ -16,11 +17,16 @@ fn weights(name: &str) -> PathBuf {
 }
 
 /// Serves the protocol on a free local port; the first connection is closed, unanswered, at
-/// its `drop_at`-th line (counting the handshake's reset). Returns `tcp:127.0.0.1:PORT`.
-fn device(drop_at: Option<usize>) -> String {
+/// its `drop_at`-th line (counting the handshake's reset). With `perturbed`, the device's
+/// predictor differs from the committed one by 1 mm in one output bias: a device that computes
+/// something else. Returns `tcp:127.0.0.1:PORT`.
+fn device_with(drop_at: Option<usize>, perturbed: bool) -> String {
     let listener = TcpListener::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("bind: {e}"));
     let port = listener.local_addr().unwrap_or_else(|e| panic!("{e}")).port();
-    let predictor = load_predictor(&weights("predictor.imw")).unwrap_or_else(|e| panic!("{e}"));
+    let mut predictor = load_predictor(&weights("predictor.imw")).unwrap_or_else(|e| panic!("{e}"));
+    if perturbed {
+        predictor.backbone.fc_out.bias[0] += 1e-3;
+    }
     let classifier = load_classifier(&weights("classifier.imw")).unwrap_or_else(|e| panic!("{e}"));
     std::thread::spawn(move || {
         let mut session = Box::new(Session::new(&*predictor, &*classifier, StreamConfig::DEFAULT));
@@ -48,6 +54,11 @@ fn device(drop_at: Option<usize>) -> String {
         }
     });
     format!("tcp:127.0.0.1:{port}")
+}
+
+/// [`device_with`] the committed weights.
+fn device(drop_at: Option<usize>) -> String {
+    device_with(drop_at, false)
 }
 
 fn stream(port: &str, extra: &[&str]) -> Output {
@@ -145,6 +156,24 @@ fn millimetre_replies_equal_the_reference() {
             assert!(n.as_i64().is_some_and(|mm| mm.abs() < 5_000), "{line}");
         }
     }
+}
+
+/// The negative control of the comparison: a device whose predictor differs from the reference
+/// must fail the run, every prediction line saying `"match":false`.
+#[test]
+fn a_device_that_computes_something_else_fails_the_run() {
+    let out = stream(&device_with(None, true), &["--rate", "0", "--frames", "10"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "mismatching replies must fail the run: {stderr}");
+    let lines = stdout_lines(&out);
+    let (summary, predictions) = lines.split_last().unwrap_or_else(|| panic!("no output"));
+    assert!(!predictions.is_empty(), "{lines:?}");
+    for line in predictions {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{line}: {e}"));
+        assert_eq!(v["match"], false, "{line}");
+    }
+    let mismatches = format!(", 0 errors, 0 lost, {} mismatches;", predictions.len());
+    assert!(summary.contains(&mismatches), "{summary}");
 }
 
 #[test]

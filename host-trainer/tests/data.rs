@@ -236,17 +236,12 @@ fn bits(dataset: &Dataset) -> Vec<u32> {
         .collect()
 }
 
+/// Its speed is a benchmark's (`cargo bench -p intentmotion-trainer --bench data`), not a test's.
 #[test]
-fn synthetic_is_deterministic_and_fast() {
+fn synthetic_is_deterministic() {
     let cfg = SyntheticConfig::default();
     assert_eq!(cfg.trials, 200);
-    let started = Instant::now();
     let a = generate(cfg);
-    let elapsed = started.elapsed();
-    eprintln!("generated {} trials, {} frames in {elapsed:?}", a.trials.len(), a.frames());
-    if !cfg!(debug_assertions) {
-        assert!(elapsed.as_millis() < 50, "{elapsed:?}");
-    }
     let b = generate(cfg);
     assert_eq!(a, b);
     assert_eq!(bits(&a), bits(&b));

@@ -5,8 +5,23 @@ use intentmotion_trainer::data::windows::window_label;
 use intentmotion_trainer::data::{Dataset, Trial};
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::metrics::{
-    Confusion, MotionAccumulator, MotionMetrics, constant_velocity, joint_error, mean_joint_error, zero_velocity,
+    Confusion, MotionAccumulator, MotionMetrics, constant_velocity, joint_error, max_abs_difference, mean_joint_error,
+    worst, zero_velocity,
 };
+
+/// A NaN on either side is an infinite error: a model that returns NaN fails every tolerance
+/// (folded with `f64::max`, the same errors came out as 0.0).
+#[test]
+fn a_nan_is_the_worst_error() {
+    assert_eq!(worst(0.0, f64::NAN), f64::INFINITY);
+    assert_eq!(worst(f64::NAN, 1.0), f64::INFINITY);
+    assert_eq!(worst(0.5, 0.25), 0.5);
+    assert_eq!(max_abs_difference([(1.0, 1.5), (f64::NAN, 0.0), (2.0, 2.0)]), f64::INFINITY);
+    assert_eq!(max_abs_difference([(1.0, 1.5), (0.0, f64::NAN)]), f64::INFINITY);
+    assert_eq!(max_abs_difference([(1.0, 1.5), (-2.0, 2.0)]), 4.0);
+    assert_eq!(max_abs_difference([]), 0.0);
+    assert_eq!([(0.0f64, f64::NAN)].iter().map(|(a, b)| (a - b).abs()).fold(0.0, f64::max), 0.0);
+}
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-6

@@ -50,9 +50,11 @@ fn batch_tensor(windows: &[Window]) -> Tensor {
     Tensor::from_vec(flat, (windows.len(), FRAMES_IN, FEATURES), &Device::Cpu).unwrap()
 }
 
+/// Max |a − b|, a NaN counting as infinite.
 fn max_abs(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    intentmotion_trainer::metrics::max_abs_difference(a.iter().zip(b).map(|(&x, &y)| (f64::from(x), f64::from(y))))
+        as f32
 }
 
 /// A random predictor of `horizon`: candle's forward (`H` frames) against core's prediction of

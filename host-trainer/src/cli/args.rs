@@ -71,7 +71,8 @@ pub struct EvalArgs {
     pub int8: bool,
     /// Score the observed-window intention as a stream classifying every K-th frame sees it
     /// (`Session::with_classifier_every`): each window gets the label of the window ending at the
-    /// last multiple of K frames into its trial. Needs --stride 1.
+    /// last multiple of K frames into its trial, and the streamed verdict's timing
+    /// (--intention-holds) holds each verdict for K frames. Needs --stride 1.
     #[arg(long, default_value_t = 1)]
     pub classifier_every: usize,
     /// With --classifier: stream every trial frame by frame through it and report the verdict's
@@ -104,15 +105,17 @@ pub struct RecipeArgs {
     #[arg(long)]
     pub classifier: bool,
     /// Frames one forward pass is trained to predict: 10 (the paper; 25 by a 3-step rollout) or 25
-    /// (one-shot: a 25-frame prediction is one forward pass). Predictors only; default 10, or the
-    /// horizon of the --init file, which fine-tuning keeps.
+    /// (one-shot: a 25-frame prediction is one forward pass). Predictors only; default: the
+    /// recipe's (25 for `intentmotion`, 10 for `paper` and `simlpe`), or the horizon of the
+    /// --init file, which fine-tuning keeps.
     #[arg(long, value_name = "FRAMES", value_parser = parse_horizon)]
     pub horizon: Option<Horizon>,
-    /// Residual blocks of the fresh model's backbone, 1 to 48 (the paper's 48). A shallower
-    /// classifier costs the microcontroller proportionally fewer cycles. Fine-tuning keeps the
-    /// depth of the --init file.
-    #[arg(long, default_value_t = intentmotion_core::BLOCKS, value_parser = parse_blocks, conflicts_with = "init")]
-    pub blocks: usize,
+    /// Residual blocks of the fresh model's backbone, 1 to 48. Default: the recipe's
+    /// (`intentmotion`: 12 for the classifier and 12 for the predictor, chosen by
+    /// cross-validation for the microcontroller's cycle budget; 48, the paper's, for `paper` and
+    /// `simlpe`). Fine-tuning keeps the depth of the --init file.
+    #[arg(long, value_parser = parse_blocks, conflicts_with = "init")]
+    pub blocks: Option<usize>,
     /// Recipe: `intentmotion` (the best measured by cross-validation: embedding, L_re + L_v + L_rer +
     /// L_vr, a warm-up over 5 % of the iterations; its classifier without reversed windows, with a
     /// decision offset of 0.5, seeing each window from the end effector), `paper` (as the paper
@@ -282,6 +285,26 @@ impl Recipe {
         }
     }
 
+    /// The recipe's frames per forward pass: one-shot (25) for an `intentmotion` predictor
+    /// (cross-validated against the 3-step rollout; one forward pass instead of three on the
+    /// microcontroller), the paper's 10 for `paper` and `simlpe` and for every classifier (its
+    /// head pools DCT rows 0..10).
+    pub const fn horizon(self, classifier: bool) -> Horizon {
+        match (self, classifier) {
+            (Self::IntentMotion, false) => Horizon::OneShot,
+            _ => Horizon::Rollout,
+        }
+    }
+
+    /// The recipe's backbone depth: [`INTENTMOTION_BLOCKS`] for both `intentmotion` models, the
+    /// paper's 48 for `paper` and `simlpe`.
+    pub const fn blocks(self) -> usize {
+        match self {
+            Self::IntentMotion => INTENTMOTION_BLOCKS,
+            Self::Paper | Self::Simlpe => intentmotion_core::BLOCKS,
+        }
+    }
+
     /// The recipe's predictor loss terms. `intentmotion` leaves out L_c: on cross-validation it
     /// cost accuracy on both tracks (full length, fold 8: receiver −7 % / −12 % body / hand
     /// without it, giver −4 % / −11 %; the giver screening over 3 seeds: +7 % / +18 % with it).
@@ -293,6 +316,13 @@ impl Recipe {
         }
     }
 }
+
+/// The `intentmotion` recipe's depth of both models: 12 blocks. The 12-block classifier
+/// matched the 48-block one on cross-validation; the predictor's depth study (folds 0–7,
+/// validated on 8, 2 seeds, both tracks) is in the results document. A quarter of the paper's
+/// 48 blocks is what lets a 25-frame pipeline command run on every frame of a 30 Hz stream on an
+/// STM32F405.
+pub const INTENTMOTION_BLOCKS: usize = 12;
 
 /// One of `--losses`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -425,8 +455,8 @@ impl RecipeArgs {
         Ok(())
     }
 
-    /// The library's training configuration of these arguments (horizon: `--horizon`, else 10;
-    /// see [`RecipeArgs::predictor_horizon`] for fine-tuning).
+    /// The library's training configuration of these arguments (horizon: `--horizon`, else the
+    /// recipe's; see [`RecipeArgs::predictor_horizon`] for fine-tuning).
     pub fn config(&self) -> TrainConfig {
         let mut losses = if self.classifier { LossConfig::SIMLPE } else { self.recipe.losses() };
         if let Some(terms) = &self.losses {
@@ -471,14 +501,14 @@ impl RecipeArgs {
                 Some(FrameArg::GripperPath) => InputFrame::GripperPath,
             },
             threads: self.threads,
-            horizon: self.horizon.unwrap_or(Horizon::Rollout),
-            blocks: self.blocks,
+            horizon: self.horizon.unwrap_or(self.recipe.horizon(self.classifier)),
+            blocks: self.blocks.unwrap_or(self.recipe.blocks()),
             augment: Augment { yaw_deg: self.augment_yaw, shift_m: self.augment_shift },
         }
     }
 
     /// The horizon of a predictor trained from `init` (the `--init` file, if any): `--horizon`,
-    /// else `init`'s (fine-tuning keeps it), else 10 frames.
+    /// else `init`'s (fine-tuning keeps it), else the recipe's.
     ///
     /// # Errors
     /// A `--horizon` other than `init`'s, naming both.
@@ -494,7 +524,7 @@ impl RecipeArgs {
             )),
             (Some(asked), _) => Ok(asked),
             (None, Some(w)) => Ok(w.horizon),
-            (None, None) => Ok(Horizon::Rollout),
+            (None, None) => Ok(self.recipe.horizon(self.classifier)),
         }
     }
 
@@ -603,6 +633,27 @@ mod tests {
         assert_eq!(recipe(&["--classifier", "--class-target", "share"]).config().class_target, ClassTarget::Share);
         let alone = recipe(&["--classifier", "--losses", "none"]).config().losses;
         assert!(!(alone.re || alone.v || alone.rer || alone.vr || alone.c), "{alone}");
+    }
+
+    /// `train` without flags trains the shape that ships and that the firmware is measured with:
+    /// a one-shot 12-block predictor and a 12-block classifier; the paper's recipes keep the
+    /// paper's 10 frames and 48 blocks; each flag overrides its own setting.
+    #[test]
+    fn no_flags_train_the_shipped_shape() {
+        let shape = |flags: &[&str]| {
+            let cfg = recipe(flags).config();
+            (cfg.horizon, cfg.blocks)
+        };
+        assert_eq!(shape(&[]), (Horizon::OneShot, 12));
+        assert_eq!(shape(&["--classifier"]), (Horizon::Rollout, 12));
+        assert_eq!(recipe(&[]).predictor_horizon(None), Ok(Horizon::OneShot));
+        assert_eq!(recipe(&["--classifier"]).check(), Ok(()));
+        for paper in ["paper", "simlpe"] {
+            assert_eq!(shape(&["--recipe", paper]), (Horizon::Rollout, intentmotion_core::BLOCKS), "{paper}");
+            assert_eq!(shape(&["--recipe", paper, "--classifier"]), (Horizon::Rollout, intentmotion_core::BLOCKS));
+        }
+        assert_eq!(shape(&["--horizon", "10", "--blocks", "48"]), (Horizon::Rollout, 48));
+        assert_eq!(shape(&["--recipe", "paper", "--horizon", "25", "--blocks", "6"]), (Horizon::OneShot, 6));
     }
 
     #[test]

@@ -84,7 +84,8 @@ fn report<E: Element>(
         ..EvalConfig::default()
     };
     let (holds, threads) = (&eval.intention_holds, eval.threads);
-    let timing = classifier.map(|c| intention_timing(trials, c, holds, threads)).transpose()?;
+    let every = eval.classifier_every;
+    let timing = classifier.map(|c| intention_timing(trials, c, holds, threads, every)).transpose()?;
     let folds = evaluate(trials, Models { predictor, classifier }, &cfg)?;
     let storage = match E::STORAGE {
         Storage::F32 => "f32",
