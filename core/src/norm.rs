@@ -146,16 +146,22 @@ mod tests {
         core::array::from_fn(|f| core::array::from_fn(|k| ((f * 7 + k * 3) % 11) as f32 * 0.1 - 0.4))
     }
 
-    /// Each column comes out with mean `beta` and variance ≈ `alpha²` (1 − eps/var).
+    /// Each column comes out, less the residual `z` held and `beta`, and divided by `alpha`, with
+    /// mean 0 and variance ≈ 1 − eps/var.
     #[test]
     fn normalises_each_column_over_features() {
         let u = sample();
-        let mut z = [[0.0; FRAMES_IN]; FEATURES];
-        add_layer_norm(&mut z, &u, &[1.0; FEATURES], &[0.0; FEATURES]);
+        let beta: [f32; FEATURES] = core::array::from_fn(|f| 0.3 + 0.01 * f as f32);
+        let alpha: [f32; FEATURES] = core::array::from_fn(|f| if f % 2 == 0 { 0.5 + 0.05 * f as f32 } else { -1.0 });
+        let residual = 2.0;
+        let mut z = [[residual; FRAMES_IN]; FEATURES];
+        add_layer_norm(&mut z, &u, &alpha, &beta);
         for k in 0..FRAMES_IN {
-            let mean: f64 = (0..FEATURES).map(|f| f64::from(z[f][k])).sum::<f64>() / FEATURES as f64;
-            let var: f64 = (0..FEATURES).map(|f| (f64::from(z[f][k]) - mean).powi(2)).sum::<f64>() / FEATURES as f64;
-            assert!(mean.abs() < 1e-6, "column {k}: mean {mean}");
+            let normalised =
+                |f: usize| (f64::from(z[f][k]) - f64::from(residual) - f64::from(beta[f])) / f64::from(alpha[f]);
+            let var: f64 = (0..FEATURES).map(|f| normalised(f).powi(2)).sum::<f64>() / FEATURES as f64;
+            let centre: f64 = (0..FEATURES).map(normalised).sum::<f64>() / FEATURES as f64;
+            assert!(centre.abs() < 1e-5, "column {k}: centre {centre}");
             assert!((var - 1.0).abs() < 1e-3, "column {k}: var {var}");
         }
     }
