@@ -5,7 +5,7 @@
 //! ([`crate::metrics`]).
 //!
 //! A window's true intention is the mode of its first 10 target frames' labels, a tie giving 0
-//! ([`crate::data::windows`]); the classifier's is the mode of its 3 rollout-step labels
+//! ([`crate::data::windows`](mod@crate::data::windows)); the classifier's is the mode of its 3 rollout-step labels
 //! (`ClassifierWeights::rollout_with`). Windows are split over threads in contiguous chunks and
 //! the per-thread sums are merged in chunk order, so the result does not depend on timing.
 

@@ -7,7 +7,7 @@
 //!
 //! | figure | meaning | ideal |
 //! |---|---|---|
-//! | detection delay | first `t` whose (filtered) verdict is 1, minus `t*`, in frames | about −5: a window's label is the mode of the next 10 frames' labels ([`crate::data::windows`]), so it turns 1 five frames before `t*` |
+//! | detection delay | first `t` whose (filtered) verdict is 1, minus `t*`, in frames | about −5: a window's label is the mode of the next 10 frames' labels ([`crate::data::windows`](mod@crate::data::windows)), so it turns 1 five frames before `t*` |
 //! | missed | trials with a release whose verdict never turns 1 | 0 |
 //! | flips | changes of the verdict over the trial | 1 with a release in the streamed frames, 0 without |
 //! | early alarms | trials whose verdict is 1 at some `t < t* − 15` (half a second early), or at all without a release | 0 |

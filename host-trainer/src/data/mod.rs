@@ -8,7 +8,7 @@
 //!   trial, `folds.csv` mapping file to fold), e.g. `shared/datasets/dhd-handover/{giver,receiver}`.
 //! - [`iri`]: the authors' layout, `<root>/S<k>/<scenario>/*.txt` with 137 values per line.
 //! - [`synthetic`]: seeded walk-up-and-reach / stop-short / walk-past trials, the default dataset.
-//! - [`windows`]: cuts trials into contiguous (input, target) windows with a per-window label.
+//! - [`windows`](mod@windows): cuts trials into contiguous (input, target) windows with a per-window label.
 //!
 //! All readers report problems through the one [`DataError`], which names the file and, where it
 //! applies, the 1-based line and column.
