@@ -152,8 +152,8 @@ pub fn horizon(path: &Path, curves: &[(String, Vec<f64>)]) -> Result<(), String>
     line_chart(path, "error vs horizon (25-frame rollout)", "predicted frame (30 Hz)", "mean joint error (m)", &series)
 }
 
-/// The hand's path (x–y, metres) in a few windows: observed (grey), true (green), predicted
-/// (red); one panel per window, first fold with trajectories.
+/// The hand's path (x–y, metres) in a few windows: observed, true and predicted, named in each
+/// panel's legend; one panel per window, first fold with trajectories.
 pub fn trajectories(path: &Path, folds: &[FoldReport]) -> Result<(), String> {
     let text = text_available();
     let Some(fold) = folds.iter().find(|f| !f.trajectories.is_empty()) else { return Ok(()) };
@@ -176,21 +176,38 @@ pub fn trajectories(path: &Path, folds: &[FoldReport]) -> Result<(), String> {
         let mut builder = ChartBuilder::on(panel);
         builder.margin(15).x_label_area_size(if text { 30 } else { 5 }).y_label_area_size(if text { 50 } else { 5 });
         if text {
-            builder.caption(format!("{} @ {}", t.trial, t.start), ("sans-serif", 16));
+            builder.caption(format!("{}, window from frame {}", t.trial, t.start), ("sans-serif", 16));
         }
         let mut chart = builder
             .build_cartesian_2d(centre[0] - half..centre[0] + half, centre[1] - half..centre[1] + half)
             .map_err(|e| plot_error(path, e))?;
         configure_mesh(&mut chart, text, "x (m)", "y (m)", path)?;
         let xy = |v: &[[f32; 3]]| v.iter().map(|p| (f64::from(p[0]), f64::from(p[1]))).collect::<Vec<_>>();
-        for (points, colour) in
-            [(xy(&t.observed), COLOURS[2]), (xy(&t.truth), COLOURS[3]), (xy(&t.predicted), COLOURS[4])]
-        {
-            chart
+        let lines = [
+            ("observed (50 frames)", xy(&t.observed), COLOURS[2]),
+            ("true (25 frames)", xy(&t.truth), COLOURS[3]),
+            ("predicted (25 frames)", xy(&t.predicted), COLOURS[4]),
+        ];
+        for (name, points, colour) in lines {
+            let series = chart
                 .draw_series(LineSeries::new(points.iter().copied(), colour.stroke_width(2)))
                 .map_err(|e| plot_error(path, e))?;
+            if text {
+                series
+                    .label(name)
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+            }
             chart
                 .draw_series(points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
+                .map_err(|e| plot_error(path, e))?;
+        }
+        if text {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 12))
+                .draw()
                 .map_err(|e| plot_error(path, e))?;
         }
     }

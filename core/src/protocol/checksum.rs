@@ -16,8 +16,8 @@
 
 use core::fmt::{self, Write as _};
 
-use super::reply::SliceWriter;
-use super::{ProtocolError, ReplyTooLong};
+use super::ProtocolError;
+use super::slice_writer::{ReplyTooLong, SliceWriter};
 use crate::crc::Crc32;
 
 /// Bytes of a checksum: `*` and 8 hex digits.

@@ -80,14 +80,15 @@ mod line_buffer;
 mod reply;
 mod request;
 mod session;
+mod slice_writer;
 #[cfg(test)]
 mod test_lines;
 
 pub use error::ProtocolError;
 pub use line_buffer::{LINE_CAPACITY, LineBuffer};
 pub use reply::{
-    F32_TEXT_MAX, REPLY_CAPACITY, ReplyFormat, ReplyTooLong, Response, SHORT_REPLY_CAPACITY, write_reply,
-    write_reply_to,
+    F32_TEXT_MAX, REPLY_CAPACITY, ReplyFormat, Response, SHORT_REPLY_CAPACITY, write_reply, write_reply_to,
 };
 pub use request::{MAX_SKIP_DEPTH, Query, Request};
 pub use session::Session;
+pub use slice_writer::ReplyTooLong;

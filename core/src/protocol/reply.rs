@@ -6,6 +6,7 @@ use core::fmt;
 use serde::{Serialize, Serializer};
 
 use super::ProtocolError;
+use super::slice_writer::{ReplyTooLong, SliceWriter};
 use crate::classifier::Classification;
 use crate::dims::{FEATURES, Frame, INTENTIONS, ROLLOUT_FRAMES};
 use crate::stream::{ALL_JOINTS, Pushed};
@@ -183,23 +184,6 @@ fn write_number<W: fmt::Write>(w: &mut W, value: f32, decimals: Option<u8>) -> f
     }
 }
 
-/// A [`fmt::Write`] into a byte slice; fails when the slice is full.
-pub(super) struct SliceWriter<'b> {
-    /// Where the bytes go.
-    pub(super) buf: &'b mut [u8],
-    /// Bytes written.
-    pub(super) len: usize,
-}
-
-impl fmt::Write for SliceWriter<'_> {
-    fn write_str(&mut self, s: &str) -> fmt::Result {
-        let end = self.len.checked_add(s.len()).ok_or(fmt::Error)?;
-        self.buf.get_mut(self.len..end).ok_or(fmt::Error)?.copy_from_slice(s.as_bytes());
-        self.len = end;
-        Ok(())
-    }
-}
-
 #[derive(Serialize)]
 struct ClassificationReply {
     intention: usize,
@@ -226,22 +210,6 @@ impl Serialize for Detail<'_> {
     }
 }
 
-/// The reply buffer is too short for the reply.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct ReplyTooLong {
-    /// The buffer's size, bytes.
-    pub capacity: usize,
-}
-
-impl fmt::Display for ReplyTooLong {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "the reply does not fit in {} bytes (use {REPLY_CAPACITY})", self.capacity)
-    }
-}
-
-impl core::error::Error for ReplyTooLong {}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -262,7 +230,7 @@ mod tests {
         assert_eq!(len, REPLY_CAPACITY - super::super::checksum::CHECKSUM_LEN);
         assert_eq!(super::super::checksum::seal(&mut buf, len), Ok(REPLY_CAPACITY), "sealed, it fills the buffer");
         assert_eq!(write_reply(&result, &mut buf[..100]), Err(ReplyTooLong { capacity: 100 }));
-        assert!(ReplyTooLong { capacity: 5 }.to_string().contains(&REPLY_CAPACITY.to_string()));
+        assert!(ReplyTooLong { capacity: 5 }.to_string().contains("REPLY_CAPACITY"));
         // With decimals, no number is longer either.
         for decimals in 0..=ReplyFormat::MAX_DECIMALS {
             let format = ReplyFormat { decimals: Some(decimals), ..ReplyFormat::FULL };
