@@ -77,26 +77,41 @@ fn line_chart(
     let mut chart = builder.build_cartesian_2d(0.0..x_max, y_min..y_max).map_err(|e| plot_error(path, e))?;
     configure_mesh(&mut chart, text, x_label, y_label, path)?;
     for (k, (name, pts)) in series.iter().enumerate() {
-        let colour = COLOURS[k % COLOURS.len()];
         let finite = pts.iter().copied().filter(|(_, y)| y.is_finite());
-        let drawn =
-            chart.draw_series(LineSeries::new(finite, colour.stroke_width(2))).map_err(|e| plot_error(path, e))?;
-        if text {
-            drawn
-                .label(name.as_str())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
-        }
+        named_line(&mut chart, name, finite, COLOURS[k % COLOURS.len()], text, path)?;
     }
-    if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 16))
-            .draw()
-            .map_err(|e| plot_error(path, e))?;
-    }
+    legend(&mut chart, text, 16, path)?;
     root.present().map_err(|e| plot_error(path, e))
+}
+
+/// `points` as a line of `colour`, named `name` in the chart's legend (when there is text).
+fn named_line(
+    chart: &mut Chart<'_, '_>,
+    name: &str,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    colour: RGBColor,
+    text: bool,
+    path: &Path,
+) -> Result<(), String> {
+    let drawn = chart.draw_series(LineSeries::new(points, colour.stroke_width(2))).map_err(|e| plot_error(path, e))?;
+    if text {
+        drawn.label(name).legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    Ok(())
+}
+
+/// The legend of the chart's named lines, in `font_size` points (nothing without text).
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, text: bool, font_size: u32, path: &Path) -> Result<(), String> {
+    if !text {
+        return Ok(());
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font_size))
+        .draw()
+        .map_err(|e| plot_error(path, e))
 }
 
 /// A chart with f64 axes.
@@ -189,27 +204,12 @@ pub fn trajectories(path: &Path, folds: &[FoldReport]) -> Result<(), String> {
             ("predicted (25 frames)", xy(&t.predicted), COLOURS[4]),
         ];
         for (name, points, colour) in lines {
-            let series = chart
-                .draw_series(LineSeries::new(points.iter().copied(), colour.stroke_width(2)))
-                .map_err(|e| plot_error(path, e))?;
-            if text {
-                series
-                    .label(name)
-                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
-            }
+            named_line(&mut chart, name, points.iter().copied(), colour, text, path)?;
             chart
                 .draw_series(points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
                 .map_err(|e| plot_error(path, e))?;
         }
-        if text {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 12))
-                .draw()
-                .map_err(|e| plot_error(path, e))?;
-        }
+        legend(&mut chart, text, 12, path)?;
     }
     root.present().map_err(|e| plot_error(path, e))
 }
