@@ -5,10 +5,11 @@
 //! window      [50 frames][27]        oldest first
 //! fold window             [50][27]             spare           (x[n] ± x[49 − n]; InputFrame::GripperPath: the
 //!                                                               left wrist's 3 columns fold the end effector's path)
-//! DCT of the folded window [50 coeffs][27]     frame_major     (rows in the order of dct::coefficient_of_row)
-//! − origin · DC_ROW_SUM   row 0 only           frame_major     (origin: the end effector, InputFrame::EndEffector;
-//!                                                               else 0)
+//! DCT of the folded window [50 coeffs][27]     frame_major     (rows in the order of dct::coefficient_of_row;
+//!                                                               left as it is: a second model can run from it)
 //! fc_in (each row)        [50][27]             spare
+//! fc_in of row 0 − origin · DC_ROW_SUM  [27]   spare row 0     (origin: the end effector, InputFrame::EndEffector;
+//!                                                               else 0, and nothing is recomputed)
 //! transpose + offset      [27][50]             feature_major   (columns back in the natural order 0..50;
 //!                                                               offset: intention embedding or 0)
 //! depth × z += LN(temporal z)  [27][50] → [27][50]  temporal holds temporal(z)
@@ -130,13 +131,7 @@ impl<E: Element> Backbone<E> {
     /// every frame minus `seen.origin`, a point in metres; the end effector's path in the slot of
     /// [`GRIPPER_PATH_JOINT`](crate::GRIPPER_PATH_JOINT) if `seen.path` holds one), adding `offset` to every DCT row after
     /// fc_in; leaves `z` (`[27][50]`) in `scratch` for [`Backbone::motion`] and
-    /// [`Backbone::pooled`].
-    ///
-    /// A constant shift of the frames moves only the DC coefficient: `DCT · (window − origin)` is
-    /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0).
-    /// Subtracting `0.0` is exact, so a zero origin leaves every bit as it was. The path is folded
-    /// into the joint's 3 columns of the folded window, the same additions that folding a window
-    /// holding the path in that slot makes, so both give the same bits.
+    /// [`Backbone::pooled`]: [`transform`] then [`Backbone::run_on_transform`].
     pub(crate) fn forward(
         &self,
         window: &[Frame; FRAMES_IN],
@@ -144,21 +139,37 @@ impl<E: Element> Backbone<E> {
         offset: &[f32; FEATURES],
         scratch: &mut Scratch,
     ) {
+        transform(window, seen.path, scratch);
+        self.run_on_transform(seen.origin, offset, scratch);
+    }
+
+    /// The backbone from the DCT that [`transform`] left in `scratch` (which it reads and leaves
+    /// as it is, so a second model can run from the same DCT of the same window): fc_in, the
+    /// window seen from `origin`, `offset`, the blocks.
+    ///
+    /// A constant shift of the frames moves only the DC coefficient: `DCT · (window − origin)` is
+    /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0).
+    /// So fc_in runs on the DCT as it is, and its row 0 again on the shifted DC row (fc_in's rows
+    /// are independent, so that row's bits are those of fc_in on the shifted DCT). A zero origin
+    /// (all bits zero) takes nothing off.
+    pub(crate) fn run_on_transform(&self, origin: [f32; 3], offset: &[f32; FEATURES], scratch: &mut Scratch) {
         let Scratch { frame_major, spare, feature_major, temporal, packed } = scratch;
-        fold_into(window, spare, 0);
-        if let Some(path) = seen.path {
-            fold_into(path, spare, GRIPPER_PATH_COLUMNS.start);
-        }
-        dct_of_folded(spare, frame_major);
-        if let Some(dc) = frame_major.first_mut() {
-            let shift = seen.origin.map(|o| o * DC_ROW_SUM);
+        self.fc_in.apply(frame_major, spare);
+        if origin.map(f32::to_bits) != [0; 3]
+            && let (Some(&dc), Some(row0)) = (frame_major.first(), spare.first_mut())
+        {
+            let shift = origin.map(|o| o * DC_ROW_SUM);
+            let mut dc = dc;
             for joint in dc.chunks_exact_mut(3) {
                 for (value, s) in joint.iter_mut().zip(shift) {
                     *value -= s;
                 }
             }
+            let mut out = [[0.0; FEATURES]; 1];
+            self.fc_in.apply(&[dc], &mut out);
+            let [out] = out;
+            *row0 = out;
         }
-        self.fc_in.apply(frame_major, spare);
         transpose(spare, feature_major, coefficient_of_row);
         for (row, &o) in feature_major.iter_mut().zip(offset) {
             for z in row.iter_mut() {
@@ -209,6 +220,19 @@ impl<E: Element> Backbone<E> {
         let [pooled] = pooled;
         pooled
     }
+}
+
+/// The first step of every forward pass: folds `window` (`path`, if any, in the 3 columns of
+/// [`GRIPPER_PATH_COLUMNS`]: the same additions that folding a window holding the path in that slot
+/// makes, so both give the same bits) and writes its DCT into `scratch` (`[50][27]`, rows in the
+/// order of [`coefficient_of_row`]) for [`Backbone::run_on_transform`].
+pub(crate) fn transform(window: &[Frame; FRAMES_IN], path: Option<&[[f32; 3]; FRAMES_IN]>, scratch: &mut Scratch) {
+    let Scratch { frame_major, spare, .. } = scratch;
+    fold_into(window, spare, 0);
+    if let Some(path) = path {
+        fold_into(path, spare, GRIPPER_PATH_COLUMNS.start);
+    }
+    dct_of_folded(spare, frame_major);
 }
 
 /// `dst[c][column_of(r)] = src[r][c]`.

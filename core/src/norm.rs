@@ -34,14 +34,15 @@ pub fn sqrt(x: f32) -> f32 {
 pub const NORM_CHUNK: usize = if cfg!(target_arch = "arm") { 5 } else { FRAMES_IN };
 
 /// Feature rows normalised together once the statistics are known: each column's mean and
-/// inverse deviation are loaded once per 3 rows, each row's `alpha` and `beta` once per
-/// [`NORM_COLUMNS`] columns.
-const NORM_ROWS: usize = 3;
+/// inverse deviation are loaded once per tile of rows, each row's `alpha` and `beta` once per
+/// [`NORM_COLUMNS`] columns. 9 on the Cortex-M4F: with the flash's wait states (`WS=5`) a
+/// LayerNorm costs 26.1 k estimated cycles against 30.1 k with 3 rows (25.9 k against 26.0 k at zero
+/// wait states; 27 rows 26.0 k, 3 × 5 tiles 26.6 k: docs/results.md, "Kernel changes"); 3 on hosts.
+const NORM_ROWS: usize = if cfg!(target_arch = "arm") { 9 } else { 3 };
 
-/// Columns normalised together (see [`NORM_ROWS`]): 10 on the Cortex-M4F, where a 3 × 10 tile's
-/// 30 values lie within `vldr`'s ±1020-byte offsets of one address (9 rows, 1,600 bytes, need
-/// extra address registers); all 50 on hosts, where a row's columns are vectorised. The shapes
-/// measured against it are in the README's firmware section.
+/// Columns normalised together (see [`NORM_ROWS`]): 10 on the Cortex-M4F, where a row's 10
+/// values lie within `vldr`'s ±1020-byte offsets of one address; all 50 on hosts, where a row's
+/// columns are vectorised.
 const NORM_COLUMNS: usize = if cfg!(target_arch = "arm") { 10 } else { FRAMES_IN };
 
 /// `1 / 27`: statistics multiply by it instead of dividing (one `vmul` instead of a 14-cycle

@@ -14,7 +14,7 @@
 //! 10-frame model (the paper's) runs 3 forwards, each time sliding the 50-frame window by the
 //! 10 frames just predicted, with the same intention, and reports the first 25 of the 30 frames.
 
-use crate::backbone::{Scratch, Seen};
+use crate::backbone::{Scratch, Seen, transform};
 use crate::dct::{IDCT_COLS, IDCT_COLS_ONE_SHOT, IDCT_ROW_SUMS, IDCT_ROW_SUMS_ONE_SHOT};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
@@ -107,7 +107,20 @@ impl<E: Element> PredictorWeights<E> {
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; ONE_SHOT_FRAMES] {
-        self.backbone.forward(frames, Seen::at(origin), self.offset(intention), scratch);
+        transform(frames, None, scratch);
+        self.one_shot_on_transform(frames, origin, intention, scratch)
+    }
+
+    /// [`PredictorWeights::one_shot`] from the DCT of `frames` that [`transform`] left in
+    /// `scratch` (the classifier's, in a pipeline command: the DCT is computed once for both).
+    pub(crate) fn one_shot_on_transform(
+        &self,
+        frames: &[Frame; FRAMES_IN],
+        origin: [f32; 3],
+        intention: Intention,
+        scratch: &mut Scratch,
+    ) -> [Frame; ONE_SHOT_FRAMES] {
+        self.backbone.run_on_transform(origin, self.offset(intention), scratch);
         self.backbone.motion(frames, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
     }
 

@@ -6,7 +6,7 @@ use crate::element::Element;
 use crate::predictor::RolloutScratch;
 use crate::stream::{FrameStream, StreamConfig};
 use crate::verdict::VerdictFilter;
-use crate::weights::{ClassifierWeights, PredictorWeights};
+use crate::weights::{ClassifierWeights, Horizon, InputFrame, PredictorWeights};
 use crate::window::{EndEffector, Intention, Window};
 
 /// A [`FrameStream`] plus the models and working memory to answer requests (about 36 KB, most
@@ -167,17 +167,25 @@ impl<'s> Work<'s> {
         // above 1, its verdict of fewer frames ago is reused), then one prediction with that label. The
         // paper's mode of 3 over the rollout steps (`ClassifierWeights::rollout_with`) scores
         // lower on dhd-handover. The verdict passes the session's hysteresis (`filter`).
+        // Whether `scratch` holds the DCT of `window` as the predictor reads it: after a classifier
+        // that does not read the gripper's path (which it folds into the window), the one-shot
+        // predictor runs from the same DCT instead of computing it again (the same bits).
+        let mut transformed = false;
         let intention = match (intention, *verdict) {
             (Some(given), _) => given,
             (None, Some((intention, age))) if every > 1 && age < every => intention,
             (None, _) => {
                 let class = classifier.classify(window, end_effector, &mut scratch.forward)?;
+                transformed = classifier.backbone.input != InputFrame::GripperPath;
                 let intention = filter.update(class.intention);
                 *verdict = Some((intention, 0));
                 intention
             }
         };
-        if rollout {
+        if rollout && transformed && predictor.horizon == Horizon::OneShot {
+            let origin = predictor.backbone.origin(end_effector.last)?;
+            *prediction = predictor.one_shot_on_transform(window.frames(), origin, intention, &mut scratch.forward);
+        } else if rollout {
             *prediction = predictor.rollout(window, intention, end_effector.last, scratch)?;
         } else {
             let next = predictor.forward(window, intention, end_effector.last, &mut scratch.forward)?;
@@ -482,7 +490,7 @@ mod tests {
     fn the_end_effector_of_the_last_frame_is_the_classifiers_origin() {
         let mut models = models();
         let c = &mut models.classifier;
-        c.backbone.input = crate::InputFrame::EndEffector;
+        c.backbone.input = InputFrame::EndEffector;
         c.head.hidden1.matrix.weight =
             core::array::from_fn(|i| core::array::from_fn(|o| ((i + o) % 5) as f32 * 0.1 - 0.2));
         c.head.hidden2.matrix.weight =
@@ -502,7 +510,7 @@ mod tests {
         let window = session.stream().window().unwrap_or(window);
         let class = models.classifier.classify(&window, EndEffector::at(Some(ee)), &mut scratch).unwrap();
         let mut world = (*models.classifier).clone();
-        world.backbone.input = crate::InputFrame::World;
+        world.backbone.input = InputFrame::World;
         assert_ne!(
             class.logits,
             world.classify(&window, EndEffector::UNKNOWN, &mut scratch).unwrap().logits,
@@ -516,12 +524,46 @@ mod tests {
         assert!(reply(&mut session, r#"{"cmd":"classify"}"#).starts_with(r#"{"error":"no_end_effector","#));
     }
 
+    /// A pipeline command with a one-shot predictor runs it from the classifier's DCT of the window
+    /// (computed once): its reply is, to the bit, what the two models give when each computes
+    /// its own, for every pair of input frames (the gripper's path classifier computes its own).
+    #[test]
+    fn a_one_shot_pipeline_equals_the_two_models_run_apart() {
+        for (classifier_frame, predictor_frame) in [
+            (InputFrame::World, InputFrame::World),
+            (InputFrame::EndEffector, InputFrame::World),
+            (InputFrame::EndEffector, InputFrame::EndEffector),
+            (InputFrame::World, InputFrame::EndEffector),
+            (InputFrame::GripperPath, InputFrame::EndEffector),
+        ] {
+            let mut models = models();
+            models.predictor.horizon = Horizon::OneShot;
+            models.predictor.backbone.input = predictor_frame;
+            models.classifier.backbone.input = classifier_frame;
+            models.classifier.head.logits.matrix.weight = core::array::from_fn(|i| [(i % 3) as f32 * 0.1, -0.05]);
+            let mut session = Box::new(Session::new(&*models.predictor, &*models.classifier, StreamConfig::DEFAULT));
+            for k in 0..FRAMES_IN {
+                let ee = format!(r#","ee":[{},-1.25,1]}}"#, 0.5 + 0.01 * k as f32);
+                reply(&mut session, &frame_line(33 * k as u64, &frame(k)).replace('}', &ee));
+            }
+            let (stream, window) = (session.stream(), session.stream().window().unwrap());
+            let ee = EndEffector { last: stream.last_end_effector(), path: stream.end_effector_path() };
+            let mut scratch = Box::new(RolloutScratch::new());
+            let class = models.classifier.classify(&window, ee, &mut scratch.forward).unwrap();
+            let want = models.predictor.rollout(&window, class.intention, ee.last, &mut scratch).unwrap();
+            let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","frames":25}"#));
+            let frames = (classifier_frame, predictor_frame);
+            assert_eq!((bits(&got), label), (bits(&want), class.intention.label()), "{frames:?}");
+            assert_ne!(want[24], want[0], "{frames:?}: the test predictor must not be trivial");
+        }
+    }
+
     /// A classifier of the gripper's path reads the end effector of every frame of the window
     /// (the stream's, bridged like a joint), and refuses a window where it was lost too long.
     #[test]
     fn a_gripper_path_classifier_reads_the_end_effector_of_every_frame() {
         let mut models = models();
-        models.classifier.backbone.input = crate::InputFrame::GripperPath;
+        models.classifier.backbone.input = InputFrame::GripperPath;
         models.classifier.head.logits.matrix.weight = core::array::from_fn(|i| [(i % 3) as f32 * 0.1, -0.05]);
         let mut session = Box::new(Session::new(&*models.predictor, &*models.classifier, StreamConfig::DEFAULT));
         let ee_line = |k: usize| {
@@ -560,7 +602,7 @@ mod tests {
     #[test]
     fn the_end_effector_of_the_last_frame_is_the_predictors_origin() {
         let mut models = models();
-        models.predictor.backbone.input = crate::InputFrame::EndEffector;
+        models.predictor.backbone.input = InputFrame::EndEffector;
         let mut session = ready(&models);
         let given = r#"{"cmd":"predict","intention":1,"frames":25}"#;
         assert!(reply(&mut session, given).starts_with(r#"{"error":"no_end_effector","#));
@@ -570,7 +612,7 @@ mod tests {
         let mut scratch = Box::new(RolloutScratch::new());
         let expected = models.predictor.rollout(&window, Intention::NonCollaborative, Some(ee), &mut scratch).unwrap();
         let mut world = (*models.predictor).clone();
-        world.backbone.input = crate::InputFrame::World;
+        world.backbone.input = InputFrame::World;
         assert_ne!(expected, world.rollout(&window, Intention::NonCollaborative, None, &mut scratch).unwrap());
         let request = Request::Query(Query::Predict {
             intention: Some(Intention::NonCollaborative),

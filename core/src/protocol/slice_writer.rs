@@ -19,6 +19,18 @@ impl fmt::Write for SliceWriter<'_> {
         self.len = end;
         Ok(())
     }
+
+    /// One byte for an ASCII character (the reply's separators): no UTF-8 encoding and no
+    /// `memcpy` call per comma.
+    fn write_char(&mut self, c: char) -> fmt::Result {
+        if !c.is_ascii() {
+            return self.write_str(c.encode_utf8(&mut [0; 4]));
+        }
+        let end = self.len.checked_add(1).ok_or(fmt::Error)?;
+        *self.buf.get_mut(self.len).ok_or(fmt::Error)? = c as u8;
+        self.len = end;
+        Ok(())
+    }
 }
 
 /// The reply buffer is too short for the reply.
