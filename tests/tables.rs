@@ -44,10 +44,15 @@ fn classifier_tables_are_the_weight_file() {
     assert!(CLASSIFIER.to_weight_file_with_note(&note) == want, "CLASSIFIER differs from {CLASSIFIER_SOURCE}");
 }
 
-/// The parameter counts of the reference models.
+/// The parameter counts of the reference models, and of the generated tables' models at their
+/// depth: each block fewer than 48 is 2,604 parameters fewer (a 50 × 50 temporal layer, its 50
+/// biases, LayerNorm's 2 × 27).
 #[test]
 fn parameter_counts() {
     assert_eq!(PredictorWeights::<f32>::PARAMETERS_CONDITIONED, 126_558);
     assert_eq!(ClassifierWeights::<f32>::PARAMETERS, 138_474);
-    assert_eq!(PREDICTOR.parameters(), if PREDICTOR.conditioned { 126_558 } else { 126_504 });
+    let fewer = |depth: usize| (intentmotion::BLOCKS - depth) * 2_604;
+    let full = if PREDICTOR.conditioned { 126_558 } else { 126_504 };
+    assert_eq!(PREDICTOR.parameters(), full - fewer(PREDICTOR.backbone.depth));
+    assert_eq!(CLASSIFIER.parameters(), 138_474 - fewer(CLASSIFIER.backbone.depth));
 }

@@ -121,10 +121,10 @@ fn train_eval_export_on_tiny_synthetic_data() {
         assert!(v.is_finite() && v >= 0.0, "{pointer} = {v}");
     }
     assert_eq!(number(&json, "/data/test_fold"), 9.0);
-    // The paper's model: 10 frames per forward pass, in the file and in the report.
-    assert_eq!(frames_out(&predictor), 10);
-    assert_eq!(number(&json, "/models/predictor/frames_per_forward"), 10.0);
-    assert!(table.contains("25-frame rollout (3 forward passes, 10 frames per forward)"), "{table}");
+    // The default recipe's one-shot model: 25 frames per forward pass, in the file and in the report.
+    assert_eq!(frames_out(&predictor), 25);
+    assert_eq!(number(&json, "/models/predictor/frames_per_forward"), 25.0);
+    assert!(table.contains("25-frame one-shot prediction (1 forward pass, 25 frames per forward)"), "{table}");
     // The int8 models: same metrics, labelled as int8, close to the f32 figures.
     let int8_report = dir.path("report-int8.json");
     let args = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--stride", "10", "--int8"];

@@ -151,9 +151,11 @@ fn millimetre_replies_equal_the_reference() {
         assert_eq!(v["match"], true, "{line}");
         let rows = v["reply"]["prediction"].as_array().unwrap_or_else(|| panic!("{line}"));
         assert_eq!(rows.len(), 10, "{line}");
-        // Whole millimetres: integers of a human's size.
+        // Whole millimetres: integers of a human's size (`-0` for a value just below zero, which JSON
+        // readers take as the float -0.0).
         for n in rows.iter().flat_map(|row| row.as_array().cloned().unwrap_or_default()) {
-            assert!(n.as_i64().is_some_and(|mm| mm.abs() < 5_000), "{line}");
+            let whole = n.as_i64().or_else(|| n.as_f64().filter(|v| *v == 0.0).map(|_| 0));
+            assert!(whole.is_some_and(|mm| mm.abs() < 5_000), "{line}");
         }
     }
 }
