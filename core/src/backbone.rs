@@ -6,9 +6,11 @@
 //! fold window             [50][27]             spare           (x[n] ± x[49 − n]; InputFrame::GripperPath: the
 //!                                                               left wrist's 3 columns fold the end effector's path)
 //! DCT of the folded window [50 coeffs][27]     frame_major     (rows in the order of dct::coefficient_of_row;
-//!                                                               left as it is: a second model can run from it)
+//!                                                               a second model can run from it)
+//! turned to the heading    [50][27]             frame_major     (in place; InputFrame::Body, EndEffectorBody)
 //! fc_in (each row)        [50][27]             spare
 //! fc_in of row 0 − origin · DC_ROW_SUM  [27]   spare row 0     (origin: the end effector, InputFrame::EndEffector;
+//!                                                               the pelvis turned, InputFrame::Body;
 //!                                                               else 0, and nothing is recomputed)
 //! transpose + offset      [27][50]             feature_major   (columns back in the natural order 0..50;
 //!                                                               offset: intention embedding or 0)
@@ -21,7 +23,8 @@
 //! ```text
 //! motion:  z · IDCT_COLS        [27][H]   (IDCT rows 0..H of z; H = 10, or 25 one-shot)
 //!          transpose            [H][27]
-//!          fc_out W (each row)  [H][27]   + bias · IDCT_ROW_SUMS[t] + last observed frame
+//!          fc_out W (each row)  [H][27]   + bias · IDCT_ROW_SUMS[t] (InputFrame::Body: turned back)
+//!                                         + last observed frame
 //! pooled:  mean of z[.][0..10]  [27]      (DCT rows 0..10, as the classifier reads them)
 //!          fc_out (W, bias)     [27]
 //! ```
@@ -34,11 +37,15 @@ use crate::dct::{DC_ROW_SUM, coefficient_of_row, dct_of_folded, fold_into};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame};
 use crate::element::Element;
 use crate::error::EndEffectorError;
+use crate::heading::{Heading, pelvis};
 use crate::linear::matmul;
 use crate::norm::add_layer_norm;
 use crate::qmatmul::TemporalScratch;
 use crate::weights::{Backbone, GRIPPER_PATH_COLUMNS, InputFrame};
 use crate::window::{EndEffector, check_values};
+
+/// The frames of a window the person's heading is read from ([`Heading::of`]).
+pub const HEADING_FRAMES: core::ops::Range<usize> = FRAMES_IN - 1..FRAMES_IN;
 
 /// Caller-owned working memory of one forward pass (29.3 KB; reused, never initialised per call).
 #[derive(Clone, Debug)]
@@ -53,6 +60,8 @@ pub struct Scratch {
     temporal: [[f32; FRAMES_IN]; FEATURES],
     /// The int8 temporal kernel's packed operands (7.7 KB).
     packed: TemporalScratch,
+    /// The heading `frame_major` is turned to (`None`: the window's axes, as [`transform`] leaves it).
+    turned: Option<Heading>,
 }
 
 impl Scratch {
@@ -64,6 +73,7 @@ impl Scratch {
             feature_major: [[0.0; FRAMES_IN]; FEATURES],
             temporal: [[0.0; FRAMES_IN]; FEATURES],
             packed: TemporalScratch::new(),
+            turned: None,
         }
     }
 }
@@ -74,57 +84,114 @@ impl Default for Scratch {
     }
 }
 
-/// Where a backbone sees its window from, checked ([`Backbone::seen`]).
+/// Where a model sees a window from ([`Backbone::view`]): every joint of every frame minus
+/// `origin`, then turned to `heading`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct View {
+    /// The point taken off every joint of every frame, in the window's frame (`[0; 3]`: none).
+    pub origin: [f32; 3],
+    /// The turn about the vertical axis after that ([`InputFrame::Body`]; `None`: none).
+    pub heading: Option<Heading>,
+}
+
+impl View {
+    /// The window as it is (the world frame).
+    pub const WORLD: Self = Self { origin: [0.0; 3], heading: None };
+
+    /// The origin in the model's axes: `origin`, turned to `heading`.
+    fn turned_origin(self) -> [f32; 3] {
+        self.heading.map_or(self.origin, |h| h.to_body(self.origin))
+    }
+}
+
+/// How a backbone sees its window, checked ([`Backbone::seen`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Seen<'a> {
-    /// The point taken off every joint of every frame (`[0; 3]`: the window as it is).
-    pub origin: [f32; 3],
+    /// The origin and the turn.
+    pub view: View,
     /// `[50][3]`: the end effector's path, read in the slot of [`GRIPPER_PATH_JOINT`](crate::GRIPPER_PATH_JOINT) instead of
     /// the window's own joint ([`InputFrame::GripperPath`]; `None`: the window's joint).
     pub path: Option<&'a [[f32; 3]; FRAMES_IN]>,
 }
 
 impl Seen<'_> {
-    /// The window as it is, seen from `origin`.
-    pub(crate) const fn at(origin: [f32; 3]) -> Self {
-        Self { origin, path: None }
+    /// The window as it is, seen as `view` says.
+    pub(crate) const fn at(view: View) -> Self {
+        Self { view, path: None }
     }
 }
 
 impl<E: Element> Backbone<E> {
-    /// The point this backbone sees its windows from: `[0; 3]` in the world frame, the robot's
-    /// end effector at the window's last frame in [`InputFrame::EndEffector`] (and in
-    /// [`InputFrame::GripperPath`], whose path only a classifier reads: see
-    /// [`ClassifierWeights::classify`](crate::ClassifierWeights::classify)).
+    /// Where this backbone sees a window whose last frame is `last` from: as it is in the world
+    /// frame; from the robot's end effector at the window's last frame in
+    /// [`InputFrame::EndEffector`] (and in [`InputFrame::GripperPath`], whose path only a
+    /// classifier reads: see [`ClassifierWeights::classify`](crate::ClassifierWeights::classify));
+    /// from the pelvis of `last`, turned to the person's heading in it, in [`InputFrame::Body`];
+    /// from the end effector, turned so, in [`InputFrame::EndEffectorBody`].
     ///
     /// # Errors
     /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and `end_effector`
     /// is `None`; [`EndEffectorError::BadEndEffector`] if a needed one is not finite or beyond
     /// ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M).
-    pub fn origin(&self, end_effector: Option<[f32; 3]>) -> Result<[f32; 3], EndEffectorError> {
-        match (self.input, end_effector) {
-            (InputFrame::World, _) => Ok([0.0; 3]),
-            (InputFrame::EndEffector | InputFrame::GripperPath, None) => Err(EndEffectorError::NoEndEffector),
-            (InputFrame::EndEffector | InputFrame::GripperPath, Some(point)) => check_values(&point)
-                .map(|()| point)
-                .map_err(|(axis, value)| EndEffectorError::BadEndEffector { axis, value }),
-        }
+    pub fn view(&self, frames: &[Frame; FRAMES_IN], end_effector: Option<[f32; 3]>) -> Result<View, EndEffectorError> {
+        let origin = match self.end_effector(end_effector)? {
+            Some(point) => point,
+            None if self.input == InputFrame::Body => frames.last().map_or([0.0; 3], pelvis),
+            None => [0.0; 3],
+        };
+        let heading = self.input.turns().then(|| Heading::of(frames.get(HEADING_FRAMES).unwrap_or_default()));
+        Ok(View { origin, heading })
     }
 
-    /// How a classifier's backbone sees its window: [`Backbone::origin`], and in
-    /// [`InputFrame::GripperPath`] the end effector's path, whose last point is the origin.
+    /// The end effector this backbone sees its windows from, checked (`None`: it needs none).
+    fn end_effector(&self, end_effector: Option<[f32; 3]>) -> Result<Option<[f32; 3]>, EndEffectorError> {
+        if !self.input.needs_end_effector() {
+            return Ok(None);
+        }
+        let point = end_effector.ok_or(EndEffectorError::NoEndEffector)?;
+        check_values(&point).map_err(|(axis, value)| EndEffectorError::BadEndEffector { axis, value })?;
+        Ok(Some(point))
+    }
+
+    /// Whether this backbone can run with `end_effector` (what [`Backbone::view`] checks), for
+    /// any window.
     ///
     /// # Errors
-    /// As [`Backbone::origin`]; [`EndEffectorError::NoEndEffectorPath`] if the model reads the
+    /// As [`Backbone::view`].
+    pub fn check_end_effector(&self, end_effector: Option<[f32; 3]>) -> Result<(), EndEffectorError> {
+        self.end_effector(end_effector).map(|_| ())
+    }
+
+    /// How a classifier's backbone sees a window whose last frame is `last`: [`Backbone::view`],
+    /// and in [`InputFrame::GripperPath`] the end effector's path, whose last point is the origin.
+    ///
+    /// # Errors
+    /// As [`Backbone::view`]; [`EndEffectorError::NoEndEffectorPath`] if the model reads the
     /// path and `end_effector` has none, [`EndEffectorError::BadEndEffector`] for a bad point of it.
-    pub(crate) fn seen<'a>(&self, end_effector: EndEffector<'a>) -> Result<Seen<'a>, EndEffectorError> {
+    pub(crate) fn seen<'a>(
+        &self,
+        frames: &[Frame; FRAMES_IN],
+        end_effector: EndEffector<'a>,
+    ) -> Result<Seen<'a>, EndEffectorError> {
         if self.input != InputFrame::GripperPath {
-            return Ok(Seen::at(self.origin(end_effector.last)?));
+            return Ok(Seen::at(self.view(frames, end_effector.last)?));
         }
-        let path = end_effector.path.ok_or(EndEffectorError::NoEndEffectorPath)?;
-        check_values(path.as_flattened())
-            .map_err(|(index, value)| EndEffectorError::BadEndEffector { axis: index % 3, value })?;
-        Ok(Seen { origin: path.last().copied().unwrap_or([0.0; 3]), path: Some(path) })
+        let path = checked_path(end_effector)?;
+        let origin = path.last().copied().unwrap_or([0.0; 3]);
+        Ok(Seen { view: View { origin, heading: None }, path: Some(path) })
+    }
+
+    /// Whether a classifier's backbone can see a window with `end_effector` (what
+    /// [`Backbone::seen`] checks), for any window.
+    ///
+    /// # Errors
+    /// As [`Backbone::seen`].
+    pub(crate) fn check_seen(&self, end_effector: EndEffector<'_>) -> Result<(), EndEffectorError> {
+        match self.input {
+            InputFrame::GripperPath => checked_path(end_effector).map(|_| ()),
+            _ => self.check_end_effector(end_effector.last),
+        }
     }
 
     /// Runs the backbone up to the blocks' output on `window` as `seen` says (every joint of
@@ -140,20 +207,33 @@ impl<E: Element> Backbone<E> {
         scratch: &mut Scratch,
     ) {
         transform(window, seen.path, scratch);
-        self.run_on_transform(seen.origin, offset, scratch);
+        self.run_on_transform(seen.view, offset, scratch);
     }
 
-    /// The backbone from the DCT that [`transform`] left in `scratch` (which it reads and leaves
-    /// as it is, so a second model can run from the same DCT of the same window): fc_in, the
-    /// window seen from `origin`, `offset`, the blocks.
+    /// The backbone from the DCT that [`transform`] left in `scratch`: the DCT turned to
+    /// `view.heading` (in place, once: every joint of every DCT row, the turn being linear and the
+    /// same for every frame, it commutes with the DCT over time), fc_in, the window seen from
+    /// `view.origin`, `offset`, the blocks. A second model of the window's axes, or of the same
+    /// heading, can run from the same DCT after it.
     ///
     /// A constant shift of the frames moves only the DC coefficient: `DCT · (window − origin)` is
-    /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0).
-    /// So fc_in runs on the DCT as it is, and its row 0 again on the shifted DC row (fc_in's rows
-    /// are independent, so that row's bits are those of fc_in on the shifted DCT). A zero origin
-    /// (all bits zero) takes nothing off.
-    pub(crate) fn run_on_transform(&self, origin: [f32; 3], offset: &[f32; FEATURES], scratch: &mut Scratch) {
-        let Scratch { frame_major, spare, feature_major, temporal, packed } = scratch;
+    /// `DCT · window` with `origin · DC_ROW_SUM` taken off row 0 (every other DCT row sums to 0;
+    /// turned, `R (window − origin)` is `R window − R origin`). So fc_in runs on the DCT as it is,
+    /// and its row 0 again on the shifted DC row (fc_in's rows are independent, so that row's bits
+    /// are those of fc_in on the shifted DCT). A zero origin (all bits zero) takes nothing off.
+    pub(crate) fn run_on_transform(&self, view: View, offset: &[f32; FEATURES], scratch: &mut Scratch) {
+        let origin = view.turned_origin();
+        let Scratch { frame_major, spare, feature_major, temporal, packed, turned } = scratch;
+        if *turned != view.heading {
+            // From the window's axes (a heading other than the one it holds comes back to them first).
+            if let Some(held) = turned.take() {
+                frame_major.iter_mut().for_each(|row| held.turn_row_to_world(row));
+            }
+            if let Some(heading) = view.heading {
+                frame_major.iter_mut().for_each(|row| heading.turn_row_to_body(row));
+            }
+            *turned = view.heading;
+        }
         self.fc_in.apply(frame_major, spare);
         if origin.map(f32::to_bits) != [0; 3]
             && let (Some(&dc), Some(row0)) = (frame_major.first(), spare.first_mut())
@@ -183,12 +263,14 @@ impl<E: Element> Backbone<E> {
     }
 
     /// The `H` predicted frames from the `z` left in `scratch` by [`Backbone::forward`]: rows
-    /// 0..H of IDCT(fc_out(z)), plus the last frame of `frames`. `idct_cols` and `row_sums` are
-    /// [`crate::dct::IDCT_COLS`] and [`crate::dct::IDCT_ROW_SUMS`] (H = 10) or their one-shot
-    /// twins (H = 25). Its buffers (2 × H × 108 bytes) live on the stack.
+    /// 0..H of IDCT(fc_out(z)) (turned back from `heading`, if any), plus the last frame of
+    /// `frames`. `idct_cols` and `row_sums` are [`crate::dct::IDCT_COLS`] and
+    /// [`crate::dct::IDCT_ROW_SUMS`] (H = 10) or their one-shot twins (H = 25). Its buffers
+    /// (2 × H × 108 bytes) live on the stack.
     pub(crate) fn motion<const H: usize>(
         &self,
         frames: &[Frame; FRAMES_IN],
+        heading: Option<Heading>,
         scratch: &Scratch,
         idct_cols: &[[f32; H]; FRAMES_IN],
         row_sums: &[f32; H],
@@ -201,8 +283,21 @@ impl<E: Element> Backbone<E> {
         self.fc_out.matrix.apply(&idct_frames, &mut out);
         let last = frames.last().unwrap_or(&[0.0; FEATURES]);
         for (row, &bias_weight) in out.iter_mut().zip(row_sums) {
-            for ((value, &bias), &offset) in row.iter_mut().zip(&self.fc_out.bias).zip(last) {
-                *value = (*value + bias_weight * bias) + offset;
+            match heading {
+                None => {
+                    for ((value, &bias), &offset) in row.iter_mut().zip(&self.fc_out.bias).zip(last) {
+                        *value = (*value + bias_weight * bias) + offset;
+                    }
+                }
+                Some(heading) => {
+                    for (value, &bias) in row.iter_mut().zip(&self.fc_out.bias) {
+                        *value += bias_weight * bias;
+                    }
+                    heading.turn_row_to_world(row);
+                    for (value, &offset) in row.iter_mut().zip(last) {
+                        *value += offset;
+                    }
+                }
             }
         }
         out
@@ -225,14 +320,23 @@ impl<E: Element> Backbone<E> {
 /// The first step of every forward pass: folds `window` (`path`, if any, in the 3 columns of
 /// [`GRIPPER_PATH_COLUMNS`]: the same additions that folding a window holding the path in that slot
 /// makes, so both give the same bits) and writes its DCT into `scratch` (`[50][27]`, rows in the
-/// order of [`coefficient_of_row`]) for [`Backbone::run_on_transform`].
+/// order of [`coefficient_of_row`], in the window's axes) for [`Backbone::run_on_transform`].
 pub(crate) fn transform(window: &[Frame; FRAMES_IN], path: Option<&[[f32; 3]; FRAMES_IN]>, scratch: &mut Scratch) {
-    let Scratch { frame_major, spare, .. } = scratch;
+    let Scratch { frame_major, spare, turned, .. } = scratch;
     fold_into(window, spare, 0);
     if let Some(path) = path {
         fold_into(path, spare, GRIPPER_PATH_COLUMNS.start);
     }
     dct_of_folded(spare, frame_major);
+    *turned = None;
+}
+
+/// The end effector's path in `end_effector`, checked.
+fn checked_path<'a>(end_effector: EndEffector<'a>) -> Result<&'a [[f32; 3]; FRAMES_IN], EndEffectorError> {
+    let path = end_effector.path.ok_or(EndEffectorError::NoEndEffectorPath)?;
+    check_values(path.as_flattened())
+        .map_err(|(index, value)| EndEffectorError::BadEndEffector { axis: index % 3, value })?;
+    Ok(path)
 }
 
 /// `dst[c][column_of(r)] = src[r][c]`.

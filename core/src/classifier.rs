@@ -51,7 +51,7 @@ impl<E: Element> ClassifierWeights<E> {
     /// frame, one of [`InputFrame::GripperPath`](crate::InputFrame) its path.
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin); [`EndEffectorError::NoEndEffectorPath`]
+    /// See [`Backbone::view`](crate::Backbone::view); [`EndEffectorError::NoEndEffectorPath`]
     /// for a classifier of the gripper's path given none.
     pub fn classify(
         &self,
@@ -59,7 +59,7 @@ impl<E: Element> ClassifierWeights<E> {
         end_effector: EndEffector<'_>,
         scratch: &mut Scratch,
     ) -> Result<Classification, EndEffectorError> {
-        Ok(self.classify_frames(window.frames(), self.backbone.seen(end_effector)?, scratch))
+        Ok(self.classify_frames(window.frames(), self.backbone.seen(window.frames(), end_effector)?, scratch))
     }
 
     /// Whether this classifier can run with `end_effector` (what [`ClassifierWeights::classify`]
@@ -68,7 +68,7 @@ impl<E: Element> ClassifierWeights<E> {
     /// # Errors
     /// As [`ClassifierWeights::classify`].
     pub fn check_end_effector(&self, end_effector: EndEffector<'_>) -> Result<(), EndEffectorError> {
-        self.backbone.seen(end_effector).map(|_| ())
+        self.backbone.check_seen(end_effector)
     }
 
     /// Classifies `window` and returns the classifier network's own 10-frame motion output too
@@ -83,8 +83,9 @@ impl<E: Element> ClassifierWeights<E> {
         end_effector: EndEffector<'_>,
         scratch: &mut Scratch,
     ) -> Result<(Classification, [Frame; FRAMES_OUT]), EndEffectorError> {
-        let class = self.classify_frames(window.frames(), self.backbone.seen(end_effector)?, scratch);
-        Ok((class, self.backbone.motion(window.frames(), scratch, &IDCT_COLS, &IDCT_ROW_SUMS)))
+        let class = self.classify_frames(window.frames(), self.backbone.seen(window.frames(), end_effector)?, scratch);
+        let seen = self.backbone.seen(window.frames(), end_effector)?;
+        Ok((class, self.backbone.motion(window.frames(), seen.view.heading, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)))
     }
 
     /// The paper's pipeline: at each of the 3 steps the classifier labels the current window and
@@ -95,7 +96,7 @@ impl<E: Element> ClassifierWeights<E> {
     /// classifier and by the predictor, each as its own [`InputFrame`](crate::InputFrame) says.
     ///
     /// # Errors
-    /// As [`ClassifierWeights::classify`], and the predictor's [`Backbone::origin`](crate::Backbone::origin).
+    /// As [`ClassifierWeights::classify`], and the predictor's [`Backbone::view`](crate::Backbone::view).
     pub fn rollout_with<P: Element>(
         &self,
         predictor: &PredictorWeights<P>,
@@ -105,15 +106,15 @@ impl<E: Element> ClassifierWeights<E> {
     ) -> Result<LabelledRollout, EndEffectorError> {
         let mut one_shot: Option<[Frame; ONE_SHOT_FRAMES]> = None;
         let mut step = 0usize;
-        let seen = self.backbone.seen(end_effector)?;
-        let predictor_origin = predictor.backbone.origin(end_effector.last)?;
+        let seen = self.backbone.seen(window.frames(), end_effector)?;
+        let predictor_view = predictor.backbone.view(window.frames(), end_effector.last)?;
         Ok(self.labelled_rollout(window, seen, scratch, |frames, intention, forward| {
             let first = step.saturating_mul(FRAMES_OUT);
             step = step.saturating_add(1);
             if predictor.horizon != Horizon::OneShot {
-                return predictor.forward_frames(frames, predictor_origin, intention, forward);
+                return predictor.forward_frames(frames, predictor_view, intention, forward);
             }
-            let all = one_shot.get_or_insert_with(|| predictor.one_shot(frames, predictor_origin, intention, forward));
+            let all = one_shot.get_or_insert_with(|| predictor.one_shot(frames, predictor_view, intention, forward));
             core::array::from_fn(|t| all.get(first.saturating_add(t)).copied().unwrap_or([0.0; FEATURES]))
         }))
     }
@@ -128,9 +129,9 @@ impl<E: Element> ClassifierWeights<E> {
         end_effector: EndEffector<'_>,
         scratch: &mut RolloutScratch,
     ) -> Result<LabelledRollout, EndEffectorError> {
-        let seen = self.backbone.seen(end_effector)?;
+        let seen = self.backbone.seen(window.frames(), end_effector)?;
         Ok(self.labelled_rollout(window, seen, scratch, |frames, _, forward| {
-            self.backbone.motion(frames, forward, &IDCT_COLS, &IDCT_ROW_SUMS)
+            self.backbone.motion(frames, seen.view.heading, forward, &IDCT_COLS, &IDCT_ROW_SUMS)
         }))
     }
 

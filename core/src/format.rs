@@ -11,7 +11,10 @@
 //!               shifts, int8 fc_in/fc_out) are not
 //!  6      1     model kind: 0 predictor with intention embedding, 1 predictor without (siMLPe), 2 classifier;
 //!               6, 7 and 5 are 0, 1 and 2 reading windows relative to the end effector (the same tensors; see
-//!               [`InputFrame`]), 12 is 5 reading the end effector's path too ([`InputFrame::GripperPath`]).
+//!               [`InputFrame`]), 12 is 5 reading the end effector's path too ([`InputFrame::GripperPath`]);
+//!               9, 10 and 15 are 0, 1 and 2 reading windows in the person's frame ([`InputFrame::Body`]);
+//!               19, 20 and 17 are 0, 1 and 2 reading them from the end effector turned to the person's
+//!               heading ([`InputFrame::EndEffectorBody`]).
 //!               Kinds with the same tensors differ in at least two bits, so no one-bit flip of the
 //!               (unchecksummed) header turns a file into a valid one of another frame
 //!  7      1     storage: 0 f32, 1 int8 with one bf16 scale per output channel
@@ -91,11 +94,26 @@ pub enum ModelKind {
     PredictorEndEffector = 6,
     /// siMLPe predictor reading its window relative to the end effector (the tensors of 1).
     PredictorNoIntentionEndEffector = 7,
+    /// IntentMotion predictor reading its window in the person's frame (the tensors of 0).
+    PredictorBody = 9,
+    /// siMLPe predictor reading its window in the person's frame (the tensors of 1).
+    PredictorNoIntentionBody = 10,
+    /// Intention classifier reading its window in the person's frame (the tensors of 2).
+    ClassifierBody = 15,
+    /// IntentMotion predictor reading its window from the end effector turned to the person's
+    /// heading (the tensors of 0).
+    PredictorEndEffectorBody = 19,
+    /// siMLPe predictor reading its window from the end effector turned to the person's heading
+    /// (the tensors of 1).
+    PredictorNoIntentionEndEffectorBody = 20,
+    /// Intention classifier reading its window from the end effector turned to the person's
+    /// heading (the tensors of 2).
+    ClassifierEndEffectorBody = 17,
 }
 
 impl ModelKind {
     /// Every kind.
-    pub const ALL: [Self; 7] = [
+    pub const ALL: [Self; 13] = [
         Self::Predictor,
         Self::PredictorNoIntention,
         Self::Classifier,
@@ -103,6 +121,12 @@ impl ModelKind {
         Self::ClassifierGripperPath,
         Self::PredictorEndEffector,
         Self::PredictorNoIntentionEndEffector,
+        Self::PredictorBody,
+        Self::PredictorNoIntentionBody,
+        Self::ClassifierBody,
+        Self::PredictorEndEffectorBody,
+        Self::PredictorNoIntentionEndEffectorBody,
+        Self::ClassifierEndEffectorBody,
     ];
 
     /// The kind whose header byte is `byte`.
@@ -112,7 +136,14 @@ impl ModelKind {
 
     /// Whether the file holds a classifier (of any input frame).
     pub const fn is_classifier(self) -> bool {
-        matches!(self, Self::Classifier | Self::ClassifierEndEffector | Self::ClassifierGripperPath)
+        matches!(
+            self,
+            Self::Classifier
+                | Self::ClassifierEndEffector
+                | Self::ClassifierGripperPath
+                | Self::ClassifierBody
+                | Self::ClassifierEndEffectorBody
+        )
     }
 
     /// The frame the model reads its window in.
@@ -123,12 +154,19 @@ impl ModelKind {
                 InputFrame::EndEffector
             }
             Self::ClassifierGripperPath => InputFrame::GripperPath,
+            Self::PredictorBody | Self::PredictorNoIntentionBody | Self::ClassifierBody => InputFrame::Body,
+            Self::PredictorEndEffectorBody
+            | Self::PredictorNoIntentionEndEffectorBody
+            | Self::ClassifierEndEffectorBody => InputFrame::EndEffectorBody,
         }
     }
 
     /// Whether the file holds a predictor with the intention embedding (of either input frame).
     const fn conditioned(self) -> bool {
-        matches!(self, Self::Predictor | Self::PredictorEndEffector)
+        matches!(
+            self,
+            Self::Predictor | Self::PredictorEndEffector | Self::PredictorBody | Self::PredictorEndEffectorBody
+        )
     }
 }
 
@@ -559,6 +597,10 @@ impl<E: Element> PredictorWeights<E> {
             (false, InputFrame::World) => ModelKind::PredictorNoIntention,
             (true, InputFrame::EndEffector | InputFrame::GripperPath) => ModelKind::PredictorEndEffector,
             (false, InputFrame::EndEffector | InputFrame::GripperPath) => ModelKind::PredictorNoIntentionEndEffector,
+            (true, InputFrame::Body) => ModelKind::PredictorBody,
+            (false, InputFrame::Body) => ModelKind::PredictorNoIntentionBody,
+            (true, InputFrame::EndEffectorBody) => ModelKind::PredictorEndEffectorBody,
+            (false, InputFrame::EndEffectorBody) => ModelKind::PredictorNoIntentionEndEffectorBody,
         }
     }
 }
@@ -582,6 +624,8 @@ impl<E: Element> ClassifierWeights<E> {
             InputFrame::World => ModelKind::Classifier,
             InputFrame::EndEffector => ModelKind::ClassifierEndEffector,
             InputFrame::GripperPath => ModelKind::ClassifierGripperPath,
+            InputFrame::Body => ModelKind::ClassifierBody,
+            InputFrame::EndEffectorBody => ModelKind::ClassifierEndEffectorBody,
         }
     }
 }

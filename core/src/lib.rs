@@ -16,15 +16,18 @@
 //! | [`element`] | weight storage: `f32`, or `i8` + per-channel scale + per-input shift | |
 //! | [`qmatmul`] | the int8 tables' temporal-layer kernel: int16 activations, exact i32 sums | `[27][50]·[50][50]` |
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
+//! | [`heading`] | the person's pelvis and [`Heading`]: a window turned about the vertical axis | `[3]`, `(cos, sin)` |
 //! | [`backbone`] | DCT → fc_in → `depth` blocks (48 in the paper) → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
 //! | [`predictor`] | 10-frame forward, 25-frame rollout | `[10][27]`, `[25][27]` |
 //! | [`classifier`] | mean-pooled head, mode of 3 over a rollout | `[2]` logits |
 //! | [`verdict`] | hysteresis on the streamed verdict ([`verdict::VerdictFilter`]) | |
 //! | [`format`] | the weight file, its only parser | |
 //!
-//! Either model reads its window in the tracker's frame or relative to the robot's end effector
-//! ([`InputFrame`], the weight file's model kind); the backbone takes the end effector out of the
-//! DCT's DC row, so both run on the same window and the predictor's output stays in its frame. A
+//! Either model reads its window in the tracker's frame, relative to the robot's end effector, or
+//! either of those turned about the vertical axis to the person's heading ([`InputFrame`], the
+//! weight file's model kind; [`View`]); the backbone takes the origin out of the DCT's DC row and
+//! turns the window before its DCT, so both run on the same window and the predictor's output is
+//! turned back into its frame. A
 //! classifier can also read the end effector's own path over the window, in the left wrist's
 //! slot ([`InputFrame::GripperPath`]); the [`FrameStream`] keeps the end effector of every frame
 //! for it, and a command passes what is known of it as an [`EndEffector`].
@@ -83,6 +86,7 @@ pub mod dims;
 pub mod element;
 mod error;
 pub mod format;
+pub mod heading;
 pub mod linear;
 pub mod norm;
 pub mod predictor;
@@ -94,13 +98,14 @@ pub mod verdict;
 pub mod weights;
 pub mod window;
 
-pub use backbone::Scratch;
+pub use backbone::{Scratch, View};
 pub use classifier::{Classification, LabelledRollout};
 pub use dims::*;
 pub use element::Element;
 pub use element::Storage;
 pub use error::{EndEffectorError, WindowError};
 pub use format::{FormatError, ModelKind};
+pub use heading::Heading;
 pub use linear::{Linear, Matrix};
 pub use predictor::RolloutScratch;
 pub use protocol::{ProtocolError, Session};

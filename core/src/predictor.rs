@@ -14,7 +14,7 @@
 //! 10-frame model (the paper's) runs 3 forwards, each time sliding the 50-frame window by the
 //! 10 frames just predicted, with the same intention, and reports the first 25 of the 30 frames.
 
-use crate::backbone::{Scratch, Seen, transform};
+use crate::backbone::{Scratch, Seen, View, transform};
 use crate::dct::{IDCT_COLS, IDCT_COLS_ONE_SHOT, IDCT_ROW_SUMS, IDCT_ROW_SUMS_ONE_SHOT};
 use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ONE_SHOT_FRAMES, ROLLOUT_FRAMES, ROLLOUT_STEPS};
 use crate::element::Element;
@@ -52,7 +52,7 @@ impl<E: Element> PredictorWeights<E> {
     /// frame needs it.
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin).
+    /// See [`Backbone::view`](crate::Backbone::view).
     pub fn forward(
         &self,
         window: &Window,
@@ -60,8 +60,8 @@ impl<E: Element> PredictorWeights<E> {
         end_effector: Option<[f32; 3]>,
         scratch: &mut Scratch,
     ) -> Result<[Frame; FRAMES_OUT], EndEffectorError> {
-        let origin = self.backbone.origin(end_effector)?;
-        Ok(self.forward_frames(window.frames(), origin, intention, scratch))
+        let view = self.backbone.view(window.frames(), end_effector)?;
+        Ok(self.forward_frames(window.frames(), view, intention, scratch))
     }
 
     /// Predicts the 25 frames after `window`: one forward pass for a one-shot model, three
@@ -69,7 +69,7 @@ impl<E: Element> PredictorWeights<E> {
     /// `end_effector` (as in [`PredictorWeights::forward`]).
     ///
     /// # Errors
-    /// See [`Backbone::origin`](crate::Backbone::origin).
+    /// See [`Backbone::view`](crate::Backbone::view).
     pub fn rollout(
         &self,
         window: &Window,
@@ -77,38 +77,38 @@ impl<E: Element> PredictorWeights<E> {
         end_effector: Option<[f32; 3]>,
         scratch: &mut RolloutScratch,
     ) -> Result<[Frame; ROLLOUT_FRAMES], EndEffectorError> {
-        let origin = self.backbone.origin(end_effector)?;
+        let view = self.backbone.view(window.frames(), end_effector)?;
         Ok(match self.horizon {
-            Horizon::OneShot => self.one_shot(window.frames(), origin, intention, &mut scratch.forward),
+            Horizon::OneShot => self.one_shot(window.frames(), view, intention, &mut scratch.forward),
             Horizon::Rollout => {
-                rollout(window, scratch, |frames, forward| self.forward_frames(frames, origin, intention, forward))
+                rollout(window, scratch, |frames, forward| self.forward_frames(frames, view, intention, forward))
             }
         })
     }
 
-    /// The first 10 frames of one forward pass seen from `origin` (for a one-shot model: the
+    /// The first 10 frames of one forward pass seen as `view` says (for a one-shot model: the
     /// first 10 of its 25, computed alone, which gives the same values).
     pub(crate) fn forward_frames(
         &self,
         frames: &[Frame; FRAMES_IN],
-        origin: [f32; 3],
+        view: View,
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; FRAMES_OUT] {
-        self.backbone.forward(frames, Seen::at(origin), self.offset(intention), scratch);
-        self.backbone.motion(frames, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)
+        self.backbone.forward(frames, Seen::at(view), self.offset(intention), scratch);
+        self.backbone.motion(frames, view.heading, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)
     }
 
-    /// All 25 frames of one forward pass (IDCT rows 0..25) seen from `origin`.
+    /// All 25 frames of one forward pass (IDCT rows 0..25) seen as `view` says.
     pub(crate) fn one_shot(
         &self,
         frames: &[Frame; FRAMES_IN],
-        origin: [f32; 3],
+        view: View,
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; ONE_SHOT_FRAMES] {
         transform(frames, None, scratch);
-        self.one_shot_on_transform(frames, origin, intention, scratch)
+        self.one_shot_on_transform(frames, view, intention, scratch)
     }
 
     /// [`PredictorWeights::one_shot`] from the DCT of `frames` that [`transform`] left in
@@ -116,12 +116,12 @@ impl<E: Element> PredictorWeights<E> {
     pub(crate) fn one_shot_on_transform(
         &self,
         frames: &[Frame; FRAMES_IN],
-        origin: [f32; 3],
+        view: View,
         intention: Intention,
         scratch: &mut Scratch,
     ) -> [Frame; ONE_SHOT_FRAMES] {
-        self.backbone.run_on_transform(origin, self.offset(intention), scratch);
-        self.backbone.motion(frames, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
+        self.backbone.run_on_transform(view, self.offset(intention), scratch);
+        self.backbone.motion(frames, view.heading, scratch, &IDCT_COLS_ONE_SHOT, &IDCT_ROW_SUMS_ONE_SHOT)
     }
 
     /// The intention embedding row added after fc_in.
@@ -234,6 +234,57 @@ mod tests {
                 relative.forward(&w, Intention::Collaborative, None, &mut scratch.forward),
                 Err(EndEffectorError::NoEndEffector)
             );
+        }
+    }
+
+    /// `frame` turned by `yaw` radians about the vertical axis through the origin, then moved by `d`.
+    fn turned(frame: &Frame, yaw: f32, d: [f32; 3]) -> Frame {
+        let (s, c) = yaw.sin_cos();
+        let mut out = *frame;
+        for (joint, moved) in frame.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
+            moved[0] = c * joint[0] - s * joint[1] + d[0];
+            moved[1] = s * joint[0] + c * joint[1] + d[1];
+            moved[2] = joint[2] + d[2];
+        }
+        out
+    }
+
+    /// A predictor of the person's frame is equivariant to the floor's moves: the same motion
+    /// turned about the vertical axis and moved is predicted turned and moved (to within f32
+    /// rounding), at every step of a rollout and for every yaw; a world-frame model is not.
+    #[test]
+    fn the_body_frame_turns_and_moves_the_prediction_with_the_scene() {
+        let mut scratch = Box::new(RolloutScratch::new());
+        for horizon in [Horizon::Rollout, Horizon::OneShot] {
+            let world = busy(horizon);
+            let mut body = world.clone();
+            body.backbone.input = crate::InputFrame::Body;
+            let w = window();
+            let here = body.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
+            assert_eq!(
+                body.forward(&w, Intention::NonCollaborative, None, &mut scratch.forward).unwrap()[..],
+                here[..10]
+            );
+            for (yaw, d) in [(0.5f32, [1.0f32, -1.0, 0.0]), (core::f32::consts::PI, [0.0; 3]), (-1.3, [-3.0, 2.0, 0.4])]
+            {
+                let moved = Window::new(w.frames().map(|f| turned(&f, yaw, [0.0; 3]))).unwrap();
+                let moved = Window::new(moved.frames().map(|f| turned(&f, 0.0, d))).unwrap();
+                let there = body.rollout(&moved, Intention::NonCollaborative, None, &mut scratch).unwrap();
+                let mut worst = 0.0f32;
+                for (a, b) in here.iter().zip(&there) {
+                    let a = turned(a, yaw, d);
+                    worst = a.iter().zip(b).fold(worst, |m, (x, y)| m.max((x - y).abs()));
+                }
+                assert!(worst < 5e-5, "{horizon:?}, yaw {yaw}: {worst} m");
+                let in_world = world.rollout(&moved, Intention::NonCollaborative, None, &mut scratch).unwrap();
+                let expected = here.map(|f| turned(&f, yaw, d));
+                let off = in_world
+                    .iter()
+                    .zip(&expected)
+                    .flat_map(|(a, b)| a.iter().zip(b))
+                    .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+                assert!(off > 1e-3, "the world-frame model must see the move ({off})");
+            }
         }
     }
 

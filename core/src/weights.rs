@@ -122,6 +122,30 @@ pub enum InputFrame {
     /// sees the gripper move as well as the person (classifiers only: a predictor does not read
     /// the path, it reads its window as [`InputFrame::EndEffector`]).
     GripperPath,
+    /// The person's own frame ([`crate::heading`]): every joint minus the pelvis at the window's
+    /// last frame, turned about the vertical axis to the person's heading there; a predictor's
+    /// output is turned back and moved to the window's frame. The whole scene turned about the
+    /// vertical axis or moved gives the same model input: the answer turns and moves with it. The
+    /// model needs no end effector.
+    Body,
+    /// [`InputFrame::EndEffector`] turned as [`InputFrame::Body`]: every joint minus the robot's
+    /// end effector at the window's last frame, turned about the vertical axis to the person's
+    /// heading there. The relation to the robot is in the window, and the whole scene turned or
+    /// moved (end effector with it) gives the same model input.
+    EndEffectorBody,
+}
+
+impl InputFrame {
+    /// Whether the model turns its window to the person's heading ([`InputFrame::Body`],
+    /// [`InputFrame::EndEffectorBody`]).
+    pub const fn turns(self) -> bool {
+        matches!(self, Self::Body | Self::EndEffectorBody)
+    }
+
+    /// Whether the model sees its window from the robot's end effector (and needs it).
+    pub const fn needs_end_effector(self) -> bool {
+        matches!(self, Self::EndEffector | Self::GripperPath | Self::EndEffectorBody)
+    }
 }
 
 /// The joint whose slot a model of [`InputFrame::GripperPath`] reads the end effector's path in:

@@ -64,6 +64,12 @@ impl Window {
     pub fn frames(&self) -> &[Frame; FRAMES_IN] {
         &self.frames
     }
+
+    /// The newest frame (frame 49).
+    pub fn last(&self) -> &Frame {
+        let [.., last] = &self.frames;
+        last
+    }
 }
 
 /// What a command knows of the robot's end effector, in the window's frame (metres): the models

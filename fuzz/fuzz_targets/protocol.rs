@@ -51,8 +51,16 @@ struct Models {
 
 /// The predictor's input frames, then the classifier's.
 const PREDICTOR_FRAMES: [InputFrame; 2] = [InputFrame::World, InputFrame::EndEffector];
-const CLASSIFIER_FRAMES: [InputFrame; 4] =
-    [InputFrame::World, InputFrame::EndEffector, InputFrame::GripperPath, InputFrame::World];
+/// (A zero predictor turned to the person's heading can answer a `-0.0` joint with `-0.0`, not the
+/// `0.0` of the world frame's `+0.0`: only the classifiers turn.)
+const CLASSIFIER_FRAMES: [InputFrame; 6] = [
+    InputFrame::World,
+    InputFrame::EndEffector,
+    InputFrame::GripperPath,
+    InputFrame::World,
+    InputFrame::Body,
+    InputFrame::EndEffectorBody,
+];
 
 /// The test models for byte 1 of the input: zero weights seeing their windows in the frames it
 /// picks (the classifier's logits are its bias).
@@ -72,7 +80,7 @@ fn models(select: u8) -> &'static Models {
         }
         all
     });
-    &all[usize::from(select & 7)]
+    &all[usize::from(select) % all.len()]
 }
 
 fn seeds() -> Seeds {
@@ -247,11 +255,13 @@ fn expected_plain_reply(line: &[u8], shadow: &mut FrameStream, models: &Models) 
             let has_last = shadow.last_end_effector().is_some();
             let has_path = shadow.end_effector_path().is_some();
             let classifier_error = match models.classifier.backbone.input {
-                InputFrame::World => None,
-                InputFrame::EndEffector => (!has_last).then_some(EndEffectorError::NoEndEffector),
+                InputFrame::World | InputFrame::Body => None,
+                InputFrame::EndEffector | InputFrame::EndEffectorBody => {
+                    (!has_last).then_some(EndEffectorError::NoEndEffector)
+                }
                 InputFrame::GripperPath => (!has_path).then_some(EndEffectorError::NoEndEffectorPath),
             };
-            let predictor_error = (models.predictor.backbone.input != InputFrame::World && !has_last)
+            let predictor_error = (models.predictor.backbone.input.needs_end_effector() && !has_last)
                 .then_some(EndEffectorError::NoEndEffector);
             let needs = match query {
                 Query::Classify => classifier_error,

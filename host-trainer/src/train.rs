@@ -14,6 +14,8 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor, Var};
 use indicatif::{ProgressBar, ProgressStyle};
+use intentmotion_core::backbone::HEADING_FRAMES;
+use intentmotion_core::heading::{Heading, pelvis};
 use intentmotion_core::{
     ClassifierWeights, FEATURES, FRAMES_IN, Frame, GRIPPER_PATH_COLUMNS, Horizon, INTENTIONS, InputFrame,
     PredictorWeights,
@@ -122,6 +124,8 @@ impl TrainConfig {
             InputFrame::World => "world",
             InputFrame::EndEffector => "end-effector",
             InputFrame::GripperPath => "gripper-path",
+            InputFrame::Body => "body",
+            InputFrame::EndEffectorBody => "end-effector-body",
         };
         let head = if classifier {
             format!(
@@ -612,7 +616,9 @@ struct HostBatch {
 /// from the end effector at its last input frame (after the reversal and the move; every joint
 /// and the end effector minus it). For one of [`InputFrame::GripperPath`], the left wrist's slot
 /// of every frame first holds the end effector in that frame (before the reversal and the move:
-/// it moves with the scene), as `core` reads it.
+/// it moves with the scene), as `core` reads it. For one of [`InputFrame::Body`], every point of
+/// the window (input and target frames, end effector) is seen from the pelvis of its last input
+/// frame and turned to the person's heading there, by `core`'s own [`Heading`].
 fn host_batch(
     windows: &Windows,
     indices: &[usize],
@@ -620,7 +626,9 @@ fn host_batch(
     moves: &[FloorMove],
     cfg: &TrainConfig,
 ) -> HostBatch {
-    let relative = cfg.input != InputFrame::World;
+    // Seen from the end effector, not turned: the origin is taken off here; turned, by `to_body_frame`.
+    let relative = cfg.input.needs_end_effector() && !cfg.input.turns();
+    let moves_origin = cfg.input.needs_end_effector();
     let (n, target_frames) = (indices.len(), windows.spec().target);
     let mut b = HostBatch {
         inputs: Vec::with_capacity(n * FRAMES_IN * FEATURES),
@@ -644,9 +652,9 @@ fn host_batch(
             frames = &with_path;
         }
         let last_input = if reverse { windows.reversed_input_end_effectors() } else { windows.input_end_effectors() };
-        // `points[1]`, the origin, exists and moves with the window only if `relative`.
+        // `points[1]`, the origin, exists and moves with the window only for a model that needs it.
         let mut points = [effectors[i], last_input[i]];
-        let used = if relative { &mut points[..] } else { &mut points[..1] };
+        let used = if moves_origin { &mut points[..] } else { &mut points[..1] };
         if let Some(m) = moves.get(k) {
             moved.clear();
             moved.extend_from_slice(frames);
@@ -665,6 +673,9 @@ fn host_batch(
             frames.iter().enumerate().for_each(|(k, f)| push(k, f));
         }
         b.end_effector.extend(effector.iter().zip(&origin).map(|(v, o)| v - o));
+        if cfg.input.turns() {
+            to_body_frame(&mut b, k, (cfg.input == InputFrame::EndEffectorBody).then_some(points[1]));
+        }
         let label = windows.intentions()[i];
         b.labels.push(u32::from(label));
         b.non_collaborative.push(match cfg.class_target {
@@ -673,6 +684,24 @@ fn host_batch(
         });
     }
     b
+}
+
+/// Window `k` of `b` (its input and target frames and its end effector) seen from `origin`
+/// (`None`: the pelvis of its last input frame), turned to the person's heading in that frame
+/// ([`InputFrame::Body`], [`InputFrame::EndEffectorBody`]).
+fn to_body_frame(b: &mut HostBatch, k: usize, origin: Option<[f32; 3]>) {
+    let input = &mut b.inputs[k * FRAMES_IN * FEATURES..(k + 1) * FRAMES_IN * FEATURES];
+    let last: Frame = input[(FRAMES_IN - 1) * FEATURES..].try_into().expect("a frame is 27 values");
+    let frames: Vec<Frame> = input.chunks_exact(FEATURES).map(|f| f.try_into().expect("27 values")).collect();
+    let heading = Heading::of(&frames[HEADING_FRAMES]);
+    let origin = origin.unwrap_or_else(|| pelvis(&last));
+    let h = b.target_frames;
+    let target = &mut b.targets[k * h * FEATURES..(k + 1) * h * FEATURES];
+    let effector = &mut b.end_effector[k * 3..(k + 1) * 3];
+    for p in input.chunks_exact_mut(3).chain(target.chunks_exact_mut(3)).chain(effector.chunks_exact_mut(3)) {
+        let turned = heading.to_body([p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]]);
+        p.copy_from_slice(&turned);
+    }
 }
 
 /// Writes `path[t]` into the slot of [`GRIPPER_PATH_JOINT`](intentmotion_core::GRIPPER_PATH_JOINT)

@@ -216,7 +216,11 @@ fn one_shot_predictor_trains_evaluates_and_predicts() {
     assert!(body.is_finite() && body > 0.0, "body L2 {body}");
 
     let window = window_csv(&dir, "window.csv", None);
+    // The default predictor sees its window from the end effector: the point comes with the window.
     let predict = ["predict", "--weights", s(&predictor), "--window", s(&window), "--intention", "0"];
+    let predict = [&predict[..], &["--end-effector", "0.5,-0.2,1.0"]].concat();
+    let err = fails(&[&predict[..7], &["--frames", "25"]].concat());
+    assert!(err.contains("--end-effector X,Y,Z"), "{err}");
     let all = ok(&[&predict[..], &["--frames", "25"]].concat());
     let rows: Vec<&str> = all.lines().collect();
     assert_eq!(rows.len(), 25);

@@ -7,7 +7,7 @@ use intentmotion_core::{
     ClassifierWeights, EndEffector, FEATURES, FRAMES_IN, Horizon, InputFrame, Intention, PredictorWeights,
     RolloutScratch, Scratch, Window,
 };
-use intentmotion_trainer::augment::Augment;
+use intentmotion_trainer::augment::{Augment, FloorMove};
 use intentmotion_trainer::data::{SyntheticConfig, Trial, WindowSpec, generate, windows};
 use intentmotion_trainer::loss::LossConfig;
 use intentmotion_trainer::model::{Classifier, Predictor, block};
@@ -265,16 +265,21 @@ fn a_short_run_reduces_the_loss_and_is_deterministic() {
 /// A model of the end effector's frame trains on the person relative to the end effector: the
 /// same trials moved on the floor, end effector with them, give the same losses (the same
 /// relative windows, to f32 rounding of the shift), where a model of the world frame sees the
-/// move once its first updates have reached fc_in; the trained weights say their frame.
+/// move once its first updates have reached fc_in; the trained weights say their frame. Models
+/// turned to the person's heading (the body's frame, and the end effector's turned so) give the
+/// same losses on trials turned about the vertical axis too, where the end effector's unturned
+/// frame sees the turn.
 #[test]
-fn an_end_effector_frame_model_does_not_see_where_the_scene_is() {
+fn a_relative_frame_model_does_not_see_where_the_scene_is() {
     let data = generate(SyntheticConfig { trials: 6, ..SyntheticConfig::default() });
-    let shift = [1.5f32, -2.0, 0.0];
-    let mut moved = data.trials.clone();
-    for trial in &mut moved {
-        trial.frames.iter_mut().flatten().enumerate().for_each(|(k, v)| *v += shift[k % 3]);
-        trial.end_effector.iter_mut().flatten().enumerate().for_each(|(k, v)| *v += shift[k % 3]);
-    }
+    let moved_by = |scene: FloorMove| {
+        let mut moved = data.trials.clone();
+        for trial in &mut moved {
+            scene.apply_about([0.3, -0.2], &mut trial.frames, trial.end_effector.as_flattened_mut());
+        }
+        moved
+    };
+    let (shifted, turned) = (moved_by(FloorMove::new(0.0, [1.5, -2.0])), moved_by(FloorMove::new(40.0, [1.5, -2.0])));
     let first_loss = |trials: &[Trial], input: InputFrame, classifier: bool| {
         let cfg = TrainConfig { iters: 4, batch: 8, lr_max: 1e-4, input, ..TrainConfig::default() };
         if classifier {
@@ -287,19 +292,19 @@ fn an_end_effector_frame_model_does_not_see_where_the_scene_is() {
             trained.history.total[3]
         }
     };
+    let same = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs();
     for classifier in [false, true] {
-        let (here, there) = (
-            first_loss(&data.trials, InputFrame::EndEffector, classifier),
-            first_loss(&moved, InputFrame::EndEffector, classifier),
-        );
-        println!("classifier {classifier}, end effector: {here} vs {there}");
-        assert!((here - there).abs() <= 1e-4 * here.abs(), "classifier {classifier}: {here} vs {there}");
-        let (here, there) = (
-            first_loss(&data.trials, InputFrame::World, classifier),
-            first_loss(&moved, InputFrame::World, classifier),
-        );
-        println!("classifier {classifier}, world: {here} vs {there}");
-        assert!((here - there).abs() > 1e-3 * here.abs(), "classifier {classifier}: the world frame must see the move");
+        for (input, moved, invariant) in [
+            (InputFrame::EndEffector, &shifted, true),
+            (InputFrame::EndEffector, &turned, false),
+            (InputFrame::World, &shifted, false),
+            (InputFrame::Body, &turned, true),
+            (InputFrame::EndEffectorBody, &turned, true),
+        ] {
+            let (here, there) = (first_loss(&data.trials, input, classifier), first_loss(moved, input, classifier));
+            println!("classifier {classifier}, {input:?}: {here} vs {there}");
+            assert_eq!(same(here, there), invariant, "classifier {classifier}, {input:?}: {here} vs {there}");
+        }
     }
 }
 

@@ -168,23 +168,26 @@ impl<'s> Work<'s> {
         // paper's mode of 3 over the rollout steps (`ClassifierWeights::rollout_with`) scores
         // lower on dhd-handover. The verdict passes the session's hysteresis (`filter`).
         // Whether `scratch` holds the DCT of `window` as the predictor reads it: after a classifier
-        // that does not read the gripper's path (which it folds into the window), the one-shot
-        // predictor runs from the same DCT instead of computing it again (the same bits).
+        // that does not read the gripper's path (which it folds into the window), and that left
+        // the DCT in the window's axes or turned to the person's heading as the predictor reads it,
+        // the one-shot predictor runs from the same DCT instead of computing it again (the same
+        // bits; a predictor of the person's heading turns an unturned DCT itself).
         let mut transformed = false;
         let intention = match (intention, *verdict) {
             (Some(given), _) => given,
             (None, Some((intention, age))) if every > 1 && age < every => intention,
             (None, _) => {
                 let class = classifier.classify(window, end_effector, &mut scratch.forward)?;
-                transformed = classifier.backbone.input != InputFrame::GripperPath;
+                transformed = classifier.backbone.input != InputFrame::GripperPath
+                    && (predictor.backbone.input.turns() || !classifier.backbone.input.turns());
                 let intention = filter.update(class.intention);
                 *verdict = Some((intention, 0));
                 intention
             }
         };
         if rollout && transformed && predictor.horizon == Horizon::OneShot {
-            let origin = predictor.backbone.origin(end_effector.last)?;
-            *prediction = predictor.one_shot_on_transform(window.frames(), origin, intention, &mut scratch.forward);
+            let view = predictor.backbone.view(window.frames(), end_effector.last)?;
+            *prediction = predictor.one_shot_on_transform(window.frames(), view, intention, &mut scratch.forward);
         } else if rollout {
             *prediction = predictor.rollout(window, intention, end_effector.last, scratch)?;
         } else {
@@ -535,6 +538,11 @@ mod tests {
             (InputFrame::EndEffector, InputFrame::EndEffector),
             (InputFrame::World, InputFrame::EndEffector),
             (InputFrame::GripperPath, InputFrame::EndEffector),
+            (InputFrame::Body, InputFrame::Body),
+            (InputFrame::EndEffectorBody, InputFrame::EndEffectorBody),
+            (InputFrame::EndEffector, InputFrame::EndEffectorBody),
+            (InputFrame::EndEffectorBody, InputFrame::World),
+            (InputFrame::Body, InputFrame::EndEffector),
         ] {
             let mut models = models();
             models.predictor.horizon = Horizon::OneShot;

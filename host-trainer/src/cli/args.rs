@@ -86,6 +86,11 @@ pub struct EvalArgs {
     /// recording was made.
     #[arg(long, value_delimiter = ',', value_name = "YAW,DX,DY", allow_negative_numbers = true)]
     pub move_scene: Option<Vec<f32>>,
+    /// Evaluate again on the test trials moved over a grid, yaw 0°, 30°, 90°, 180° about the
+    /// vertical axis through the origin × shift (0, 0) and (1, −1) m (1.41 m), and print the
+    /// errors of each cell beside the unmoved ones (in the JSON report as `move_grid`).
+    #[arg(long, conflicts_with = "move_scene")]
+    pub move_grid: bool,
 }
 
 /// Layout of `--data`.
@@ -160,9 +165,12 @@ pub struct RecipeArgs {
     /// `end-effector` (every joint minus the end effector at the window's last frame; the robot
     /// then sends its end effector with the frames) or, for a classifier, `gripper-path` (the
     /// same, with the end effector's path over the window in the left wrist's slot; the robot
-    /// sends its end effector with every frame). Default: the recipe's (`intentmotion`:
-    /// `end-effector` for the classifier, `world` for the predictor, each chosen by
-    /// cross-validation, README; `world` for `paper` and `simlpe`).
+    /// sends its end effector with every frame) or `body` (the person's own: every joint minus
+    /// the pelvis at the window's last frame, turned about the vertical axis to the person's
+    /// heading; the same answer wherever the handover happens on the floor) or
+    /// `end-effector-body` (every joint minus the end effector, turned to the person's heading:
+    /// the relation to the robot and the same answer anywhere on the floor). Default: the recipe's (`intentmotion`:
+    /// `end-effector-body` for both models, docs/results.md; `world` for `paper` and `simlpe`).
     #[arg(long, value_enum)]
     pub input_frame: Option<FrameArg>,
     /// Iterations.
@@ -273,15 +281,18 @@ impl Recipe {
         ClassTarget::Mode
     }
 
-    /// The frame the recipe's models see their windows in: the end effector's for the
-    /// `intentmotion` classifier (cross-validated macro-F1 rose on both tracks, README), the world
-    /// for its predictor (seen from the end effector it was exactly invariant to a shift of the
-    /// scene but worse on the recorded one, CV fold 8: receiver +3 % / +15 % body / hand, giver
-    /// +7 % / +18 %, README) and for the paper's recipes.
-    pub const fn input(self, classifier: bool) -> InputFrame {
-        match (self, classifier) {
-            (Self::IntentMotion, true) => InputFrame::EndEffector,
-            _ => InputFrame::World,
+    /// The frame the recipe's models see their windows in: for both `intentmotion` models the
+    /// end effector's, turned to the person's heading: the same answer for a scene turned or moved
+    /// anywhere on the floor (docs/results.md, "Input frame turned to the person"). On CV fold 8
+    /// against the world frame the predictor's body / hand error is +0.4 % / −1.4 % (giver) and
+    /// +0.6 % / +2.6 % (receiver), where the world frame's is +28 % to +56 % turned by 30°; the
+    /// classifier's macro-F1 against the end effector's unturned frame is equal (giver) and −0.013
+    /// (receiver), where the unturned one's falls to 0.18 and 0.57 turned by 180°. The world for
+    /// the paper's recipes.
+    pub const fn input(self) -> InputFrame {
+        match self {
+            Self::IntentMotion => InputFrame::EndEffectorBody,
+            Self::Paper | Self::Simlpe => InputFrame::World,
         }
     }
 
@@ -342,6 +353,8 @@ pub enum FrameArg {
     World,
     EndEffector,
     GripperPath,
+    Body,
+    EndEffectorBody,
 }
 
 /// `--end-effector`.
@@ -495,10 +508,12 @@ impl RecipeArgs {
                 Some(ClassTargetArg::Share) => ClassTarget::Share,
             },
             input: match self.input_frame {
-                None => self.recipe.input(self.classifier),
+                None => self.recipe.input(),
                 Some(FrameArg::World) => InputFrame::World,
                 Some(FrameArg::EndEffector) => InputFrame::EndEffector,
                 Some(FrameArg::GripperPath) => InputFrame::GripperPath,
+                Some(FrameArg::Body) => InputFrame::Body,
+                Some(FrameArg::EndEffectorBody) => InputFrame::EndEffectorBody,
             },
             threads: self.threads,
             horizon: self.horizon.unwrap_or(self.recipe.horizon(self.classifier)),
@@ -602,10 +617,12 @@ mod tests {
         assert_eq!(recipe(&["--classifier"]).intention_offset(), 0.5);
         let asked = recipe(&["--classifier", "--reverse", "0.25", "--intention-offset", "1"]);
         assert_eq!((asked.config().reverse_p, asked.intention_offset()), (0.25, 1.0));
-        // the default recipe's classifier sees its windows from the end effector, the paper's in the world frame
-        assert_eq!(recipe(&["--classifier"]).config().input, InputFrame::EndEffector);
+        // the default recipe's models see their windows from the end effector turned to the person, the paper's in the world frame
+        assert_eq!(recipe(&["--classifier"]).config().input, InputFrame::EndEffectorBody);
         assert_eq!(recipe(&["--classifier", "--recipe", "paper"]).config().input, InputFrame::World);
-        assert_eq!(recipe(&[]).config().input, InputFrame::World);
+        assert_eq!(recipe(&[]).config().input, InputFrame::EndEffectorBody);
+        assert_eq!(recipe(&["--recipe", "paper"]).config().input, InputFrame::World);
+        assert_eq!(recipe(&["--input-frame", "body"]).config().input, InputFrame::Body);
         let world = recipe(&["--classifier", "--input-frame", "world"]);
         assert_eq!(world.config().input, InputFrame::World);
         assert_eq!(recipe(&["--input-frame", "end-effector"]).config().input, InputFrame::EndEffector);

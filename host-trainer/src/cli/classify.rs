@@ -43,7 +43,7 @@ pub fn run(args: &Args) -> CliResult {
     writeln!(out, "class,{}", class.intention.label())?;
     if let Some(path) = &args.rollout {
         let predictor = load_predictor(path)?;
-        predictor.backbone.origin(ee.last).map_err(|e| end_effector_error(path, e))?;
+        predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(path, e))?;
         let labelled = classifier.rollout_with(&predictor, window, ee, &mut Box::new(RolloutScratch::new()))?;
         let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
         writeln!(out, "step_classes,{}", steps.join(","))?;

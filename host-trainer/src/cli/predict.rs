@@ -98,7 +98,7 @@ pub fn run(args: &Args) -> CliResult {
     let rollout = args.frames == 25;
     // A model that sees the window from the end effector needs --end-effector: checked here, where
     // the error can name its file.
-    predictor.backbone.origin(ee.last).map_err(|e| end_effector_error(&args.weights, e))?;
+    predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(&args.weights, e))?;
     if let (IntentionSource::Classifier(classifier), Some(path)) = (&source, &args.classifier) {
         classifier.check_end_effector(ee).map_err(|e| end_effector_error(path, e))?;
     }
