@@ -73,19 +73,20 @@ impl Heading {
 
     /// Every joint of `row` (`[27]`, 9 points) turned into the body's axes, in place.
     pub fn turn_row_to_body(self, row: &mut [f32; FEATURES]) {
-        for joint in row.chunks_exact_mut(3) {
-            if let [x, y, _] = joint {
-                [*x, *y] = [self.cos * *x + self.sin * *y, self.cos * *y - self.sin * *x];
-            }
-        }
+        turn_each_joint(row, |p| self.to_body(p));
     }
 
     /// Every joint of `row` turned back into the window's axes, in place.
     pub fn turn_row_to_world(self, row: &mut [f32; FEATURES]) {
-        for joint in row.chunks_exact_mut(3) {
-            if let [x, y, _] = joint {
-                [*x, *y] = [self.cos * *x - self.sin * *y, self.sin * *x + self.cos * *y];
-            }
+        turn_each_joint(row, |p| self.to_world(p));
+    }
+}
+
+/// `turn` applied to each of the 9 points of `row`, in place.
+fn turn_each_joint(row: &mut [f32; FEATURES], turn: impl Fn([f32; 3]) -> [f32; 3]) {
+    for joint in row.chunks_exact_mut(3) {
+        if let [x, y, z] = joint {
+            [*x, *y, *z] = turn([*x, *y, *z]);
         }
     }
 }
