@@ -123,12 +123,12 @@ impl Seen<'_> {
 }
 
 impl<E: Element> Backbone<E> {
-    /// Where this backbone sees a window whose last frame is `last` from: as it is in the world
-    /// frame; from the robot's end effector at the window's last frame in
-    /// [`InputFrame::EndEffector`] (and in [`InputFrame::GripperPath`], whose path only a
-    /// classifier reads: see [`ClassifierWeights::classify`](crate::ClassifierWeights::classify));
-    /// from the pelvis of `last`, turned to the person's heading in it, in [`InputFrame::Body`];
-    /// from the end effector, turned so, in [`InputFrame::EndEffectorBody`].
+    /// Where this backbone sees the window `frames` from: as it is in the world frame; from the
+    /// robot's end effector at the window's last frame in [`InputFrame::EndEffector`] (and in
+    /// [`InputFrame::GripperPath`], whose path only a classifier reads: see
+    /// [`ClassifierWeights::classify`](crate::ClassifierWeights::classify)); from the pelvis of the
+    /// last frame, turned to the person's heading (read from the frames of [`HEADING_FRAMES`]), in
+    /// [`InputFrame::Body`]; from the end effector, turned so, in [`InputFrame::EndEffectorBody`].
     ///
     /// # Errors
     /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and `end_effector`
