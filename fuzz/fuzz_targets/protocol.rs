@@ -299,6 +299,12 @@ fn independent_frame(line: &[u8]) -> Option<Request> {
     if object.keys().any(|k| !["t", "joints", "valid", "ee"].contains(&k.as_str())) {
         return None;
     }
+    // A key given twice: serde_json keeps the last, `Request::parse` refuses the line
+    // (`DuplicateField`). Every value here is a number or an array of numbers, so each `"` of
+    // the line belongs to a key: more than two per distinct key means a repeated one.
+    if line.iter().filter(|&&b| b == b'"').count() != 2 * object.len() {
+        return None;
+    }
     let numbers = |v: &serde_json::Value, n: usize| -> Option<Vec<f32>> {
         let items = v.as_array()?;
         let values: Vec<f32> = items
