@@ -283,6 +283,8 @@ impl<E: Element> Backbone<E> {
         self.fc_out.matrix.apply(&idct_frames, &mut out);
         let last = frames.last().unwrap_or(&[0.0; FEATURES]);
         for (row, &bias_weight) in out.iter_mut().zip(row_sums) {
+            // The unturned rows stay one fused loop: the turned branch's three loops on every row
+            // cost a predictor forward 5.7 k estimated cycles (the same bits).
             match heading {
                 None => {
                     for ((value, &bias), &offset) in row.iter_mut().zip(&self.fc_out.bias).zip(last) {

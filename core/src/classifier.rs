@@ -83,8 +83,8 @@ impl<E: Element> ClassifierWeights<E> {
         end_effector: EndEffector<'_>,
         scratch: &mut Scratch,
     ) -> Result<(Classification, [Frame; FRAMES_OUT]), EndEffectorError> {
-        let class = self.classify_frames(window.frames(), self.backbone.seen(window.frames(), end_effector)?, scratch);
         let seen = self.backbone.seen(window.frames(), end_effector)?;
+        let class = self.classify_frames(window.frames(), seen, scratch);
         Ok((class, self.backbone.motion(window.frames(), seen.view.heading, scratch, &IDCT_COLS, &IDCT_ROW_SUMS)))
     }
 

@@ -691,10 +691,9 @@ fn host_batch(
 /// ([`InputFrame::Body`], [`InputFrame::EndEffectorBody`]).
 fn to_body_frame(b: &mut HostBatch, k: usize, origin: Option<[f32; 3]>) {
     let input = &mut b.inputs[k * FRAMES_IN * FEATURES..(k + 1) * FRAMES_IN * FEATURES];
-    let last: Frame = input[(FRAMES_IN - 1) * FEATURES..].try_into().expect("a frame is 27 values");
-    let frames: Vec<Frame> = input.chunks_exact(FEATURES).map(|f| f.try_into().expect("27 values")).collect();
+    let (frames, _) = input.as_chunks::<FEATURES>();
     let heading = Heading::of(&frames[HEADING_FRAMES]);
-    let origin = origin.unwrap_or_else(|| pelvis(&last));
+    let origin = origin.unwrap_or_else(|| pelvis(&frames[FRAMES_IN - 1]));
     let h = b.target_frames;
     let target = &mut b.targets[k * h * FEATURES..(k + 1) * h * FEATURES];
     let effector = &mut b.end_effector[k * 3..(k + 1) * 3];
