@@ -22,7 +22,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::PathBuf;
 
-use intentmotion::protocol::{LINE_CAPACITY, ProtocolError};
+use intentmotion::protocol::{LINE_CAPACITY, ProtocolError, REPLY_CAPACITY, ReplyFormat, Response, write_reply};
 use intentmotion::stream::{ALL_JOINTS, StreamConfig};
 use intentmotion::{
     CLASSIFIER, Classification, EndEffector, FEATURES, FRAMES_IN, Frame, Intention, JOINTS, PREDICTOR, PREDICTOR_CRC32,
@@ -422,6 +422,14 @@ fn write_stream(src: &mut String) -> BuildResult {
     let pipeline = PREDICTOR.rollout(&window, class.intention, ee, &mut scratch)?;
     let line = "{\"cmd\":\"predict\",\"frames\":25}";
     expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
+    // The same, packed (whole millimetres as base64 varints): the reply text, as the host writes it.
+    let format = ReplyFormat { packed: true, ..ReplyFormat::FULL };
+    let mut reply = vec![0u8; REPLY_CAPACITY];
+    let n =
+        write_reply(&Ok(Response::Prediction { frames: &pipeline, intention: class.intention, format }), &mut reply)?;
+    let reply = std::str::from_utf8(&reply[..n])?;
+    let line = "{\"cmd\":\"predict\",\"frames\":25,\"encoding\":\"packed\"}";
+    s.line(line, "pipeline, packed reply", &format!("Expect::Reply({reply:?})"))?;
     s.line("{\"cmd\":\"classify\"}", "classify", &expect_classification(&class)?)?;
 
     // A frame without its end effector: a classifier that sees the window from it cannot

@@ -9,7 +9,8 @@
 //! `count-cycles.sh` (and `count-insns.sh`): 0 one predictor forward, 1 one classifier forward,
 //! 2 one 25-frame pipeline command through the [`Session`] (line in, classifier, prediction, reply
 //! out), 3 one temporal layer, 4 one LayerNorm + residual add (block 0's), 5 a 25-frame command
-//! with a given intention (a pipeline command whose classifier verdict is reused).
+//! with a given intention (a pipeline command whose classifier verdict is reused), 6 the pipeline
+//! command of 2 with a packed reply (`"encoding":"packed"`: whole millimetres, base64 varints).
 #![no_std]
 #![no_main]
 
@@ -290,6 +291,10 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
     let given = br#"{"cmd":"predict","frames":25,"intention":1}"#;
     if measure::counted(|| session.handle_line(black_box(given), reply)).is_err() {
         say!("FAIL the measured prediction reply did not fit its buffer");
+    }
+    let packed = br#"{"cmd":"predict","frames":25,"encoding":"packed"}"#;
+    if measure::counted(|| session.handle_line(black_box(packed), reply)).is_err() {
+        say!("FAIL the measured packed reply did not fit its buffer");
     }
 }
 

@@ -84,18 +84,20 @@ stream() {
 
 echo "--- QEMU netduinoplus2 (USART1 on tcp:127.0.0.1:$port), $(qemu-system-arm --version | head -1)"
 stream "$(basename "$trial")" "tcp:127.0.0.1:$port" --csv "$trial"
-stream "synthetic trial 0 (collaborative)" "tcp:127.0.0.1:$port" --synthetic 0
-stream "synthetic trial 1 (non-collaborative)" "tcp:127.0.0.1:$port" --synthetic 1
+stream "synthetic trial 0 (collaborative)" "tcp:127.0.0.1:$port" --synthetic-trial 0
+stream "synthetic trial 1 (non-collaborative)" "tcp:127.0.0.1:$port" --synthetic-trial 1
 
-# The wire budget (README): the trial with a 25-frame pipeline prediction after every 3rd frame,
-# projected to the tracker's 30 Hz by the client's summary (mean bytes per line kind, 8N1). Without
-# options (reported only); the full body at 3 decimals (50.0 % measured: within 55 %) and in whole
-# millimetres, within 50 % of 921,600 Bd each way; the right hand alone within 100 % of 115,200 Bd
-# each way. Frame lines go out with the reply's decimals (--decimals), else shortest.
-budget() {
-  local name=$1 limit=$2
-  shift 2
-  stream "$name" "tcp:127.0.0.1:$port" --csv "$trial" --every 3 "$@"
+# The wire budget (README): the trial with a 25-frame pipeline prediction after every K-th frame,
+# projected to the tracker's 30 Hz by the client's summary (mean bytes per line kind, 8N1). Every
+# 3rd frame: without options (reported only); the full body at 3 decimals (50.0 % measured: within
+# 55 %) and in whole millimetres, within 50 % of 921,600 Bd each way; the right hand alone within
+# 100 % of 115,200 Bd each way. Every frame: text replies reported only; the full body packed
+# (`"encoding":"packed"`, whole millimetres as base64 varints) within 50 % of 921,600 Bd each way.
+# Frame lines go out with the reply's decimals (--decimals), else shortest.
+budget() { # NAME LIMIT EVERY [client options]
+  local name=$1 limit=$2 every=$3
+  shift 3
+  stream "$name" "tcp:127.0.0.1:$port" --csv "$trial" --every "$every" "$@"
   local use
   use=$(tail -1 "$log/out" | sed -n 's/.* Bd: \([0-9.]*\) % device to host, \([0-9.]*\) % host to device$/\1 \2/p')
   echo "  wire budget, $name: $use (% device to host, % host to device; limit $limit %)"
@@ -103,13 +105,19 @@ budget() {
     { echo "e2e: $name exceeds its wire budget"; exit 1; }
 }
 echo "--- wire budget: $(basename "$trial"), a 25-frame prediction every 3rd frame, projected to 30 Hz"
-budget "no reply options, 921600 Bd" 1000
-budget "full body, 3 decimals, 921600 Bd" 55 --decimals 3
-budget "full body, whole millimetres, 921600 Bd" 50 --unit mm
-budget "right hand, 3 decimals, 115200 Bd" 100 --decimals 3 --joints right-hand --baud 115200
-budget "right hand, whole millimetres, 115200 Bd" 100 --unit mm --joints right-hand --baud 115200
-budget "right hand, whole millimetres, frames 5,10,15,20,25, 115200 Bd" 100 --unit mm --joints right-hand \
+budget "no reply options, 921600 Bd" 1000 3
+budget "full body, 3 decimals, 921600 Bd" 55 3 --decimals 3
+budget "full body, whole millimetres, 921600 Bd" 50 3 --unit mm
+budget "right hand, 3 decimals, 115200 Bd" 100 3 --decimals 3 --joints right-hand --baud 115200
+budget "right hand, whole millimetres, 115200 Bd" 100 3 --unit mm --joints right-hand --baud 115200
+budget "right hand, whole millimetres, frames 5,10,15,20,25, 115200 Bd" 100 3 --unit mm --joints right-hand \
   --horizons 5,10,15,20,25 --baud 115200
+echo "--- wire budget: $(basename "$trial"), a 25-frame prediction after every frame, projected to 30 Hz"
+budget "every frame, no reply options, 921600 Bd" 1000 1
+budget "every frame, full body, whole millimetres, 921600 Bd" 1000 1 --unit mm
+budget "every frame, full body, packed whole millimetres, 921600 Bd" 50 1 --encoding packed
+budget "every frame, right hand, packed whole millimetres, 115200 Bd" 100 1 --encoding packed --joints right-hand \
+  --baud 115200
 
 # Faults on the wire: a proxy (host-trainer/examples/fault_proxy.rs) between the client and the
 # firmware replaces one byte of every 7th line the client sends and drops one of every 11th (seeded
@@ -131,7 +139,7 @@ faults() { # LABEL MISMATCHES(some|none) [client options]
   proxy_pid=$!
   start=$SECONDS
   status=0
-  timeout 300 "$cli" stream --port "tcp:127.0.0.1:$proxy_port" --rate 0 --frames 25 --every 3 --synthetic 0 \
+  timeout 300 "$cli" stream --port "tcp:127.0.0.1:$proxy_port" --rate 0 --frames 25 --every 3 --synthetic-trial 0 \
     --timeout-ms 3000 --reference-predictor "$INTENTMOTION_PREDICTOR_WEIGHTS" \
     --reference-classifier "$INTENTMOTION_CLASSIFIER_WEIGHTS" "${int8[@]}" "$@" >"$log/out" 2>"$log/err" || status=$?
   echo "client (exit $status): $(tail -1 "$log/out" | sed 's/; wire budget.*//') ($((SECONDS - start)) s)"
@@ -183,5 +191,5 @@ for _ in $(seq 50); do
 done
 [ -n "$pty" ] || { echo "e2e: QEMU gave no pseudo-terminal"; cat "$log/qemu-pty.log"; exit 1; }
 echo "--- QEMU netduinoplus2 (USART1 on $pty)"
-stream "synthetic trial 1 over $pty, a prediction every 5 frames" "$pty" --synthetic 1 --every 5
+stream "synthetic trial 1 over $pty, a prediction every 5 frames" "$pty" --synthetic-trial 1 --every 5
 echo "e2e: every reply equals the host's, bit for bit"

@@ -19,7 +19,9 @@
 //!   values is the request `Request::parse` makes of it (an independent reading of the line);
 //! - a prediction with reply options (`select`, `horizons`, `decimals`, `unit`) has one row per
 //!   chosen horizon, x y z per chosen joint, each number the value (× 1000 in millimetres) to
-//!   within half its last decimal.
+//!   within half its last decimal; a packed one (`"encoding":"packed"`), read by this file's own
+//!   base64 and varint decoder, holds the value's quanta in the first row and zero differences
+//!   after it (the zero predictor repeats the last frame).
 //!
 //! At most [`MAX_MODEL_CALLS`] commands per input reach the models (the rest is dropped).
 
@@ -102,6 +104,8 @@ fn seeds() -> Seeds {
         r#"{"cmd":"predict","horizons":[1,2,10],"decimals":6}"#,
         r#"{"cmd":"predict","frames":25,"unit":"mm","select":448}"#,
         r#"{"cmd":"predict","unit":"mm","decimals":2,"horizons":[10]}"#,
+        r#"{"cmd":"predict","frames":25,"encoding":"packed"}"#,
+        r#"{"encoding":"packed","cmd":"predict","unit":"mm","decimals":1,"select":64,"horizons":[3,9]}"#,
     ];
     let all = commands.join("\n");
     seeds.push(("cold-stream".into(), [b"\x00\x00".as_slice(), stream.as_bytes(), all.as_bytes()].concat()));
@@ -330,14 +334,18 @@ fn independent_frame(line: &[u8]) -> Option<Request> {
 
 /// Checks a prediction reply against its options on their own terms: one row per chosen
 /// horizon, x y z per chosen joint, each number the predicted value (here `last`'s) to within
-/// half a unit of its last decimal.
+/// half a unit of its last decimal; packed, the exact quanta.
 fn check_compact(reply: &[u8], last: &intentmotion_core::Frame, len: usize, format: ReplyFormat) {
     let json: serde_json::Value = serde_json::from_slice(reply).expect("a prediction reply is JSON");
-    let rows = json["prediction"].as_array().expect("rows");
     let horizons = (0..len).filter(|n| format.horizons >> n & 1 == 1).count();
+    let chosen: Vec<f32> = (0..27).filter(|f| format.joints >> (f / 3) & 1 == 1).map(|f| last[f]).collect();
+    if format.packed {
+        return check_packed(json["packed"].as_str().expect("a packed string"), &chosen, horizons, format);
+    }
+    let rows = json["prediction"].as_array().expect("rows");
     assert_eq!(rows.len(), horizons, "one row per horizon");
     let scale = if format.millimetres { 1000.0 } else { 1.0 };
-    let wanted: Vec<f32> = (0..27).filter(|f| format.joints >> (f / 3) & 1 == 1).map(|f| last[f] * scale).collect();
+    let wanted: Vec<f32> = chosen.iter().map(|v| v * scale).collect();
     let decimals = if format.millimetres { format.decimals.or(Some(0)) } else { format.decimals };
     let tolerance = decimals.map_or(0.0, |d| 0.5 * 10f64.powi(-i32::from(d)));
     for row in rows {
@@ -348,6 +356,43 @@ fn check_compact(reply: &[u8], last: &intentmotion_core::Frame, len: usize, form
             let want = f64::from(*want);
             assert!((got - want).abs() <= tolerance + want.abs() * 1e-7, "{got} for {want}");
         }
+    }
+}
+
+/// A packed prediction of `rows` frames that all repeat `values`: base64 → bytes → zigzag
+/// varints (decoded here, not by `packed::decode`), the first row the quanta of `values`, every
+/// later one zero differences.
+fn check_packed(text: &str, values: &[f32], rows: usize, format: ReplyFormat) {
+    const ALPHABET: &str = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    assert_eq!(text.len() % 4, 0, "padded base64");
+    let mut bits: Vec<u8> = Vec::new();
+    for quad in text.as_bytes().chunks(4) {
+        let padding = quad.iter().filter(|&&c| c == b'=').count();
+        let n = quad.iter().fold(0u32, |n, &c| n << 6 | ALPHABET.find(c as char).unwrap_or(0) as u32);
+        bits.extend(&n.to_be_bytes()[1..4 - padding]);
+    }
+    let mut numbers = Vec::new();
+    let (mut n, mut shift) = (0u64, 0);
+    for b in bits {
+        n |= u64::from(b & 0x7f) << shift;
+        shift += 7;
+        if b < 0x80 {
+            numbers.push((n >> 1) as i64 ^ -((n & 1) as i64));
+            (n, shift) = (0, 0);
+        }
+    }
+    assert_eq!(shift, 0, "no varint cut short");
+    assert_eq!(numbers.len(), rows * values.len(), "x, y, z per chosen joint of each chosen frame");
+    let default = if format.millimetres { 0 } else { 3 };
+    let unit = if format.millimetres { 1000.0f32 } else { 1.0 };
+    let scale = unit * 10f32.powi(i32::from(format.decimals.unwrap_or(default)));
+    let quantum = |v: f32| {
+        let q = (v * scale).round_ties_even();
+        if q.abs() < 1_073_741_824.0 { q as i64 } else { -(1 << 30) }
+    };
+    for (k, got) in numbers.iter().enumerate() {
+        let want = if k < values.len() { quantum(values[k]) } else { 0 };
+        assert_eq!(*got, want, "packed value {k} of {}", values.len());
     }
 }
 

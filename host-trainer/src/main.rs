@@ -88,3 +88,67 @@ fn run(cli: Cli) -> CliResult {
         Command::Stream(args) => stream::run(&args),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use clap::CommandFactory;
+
+    use super::Cli;
+
+    /// What a flag is, as a user sees it: a switch or the name of its value.
+    fn kind(arg: &clap::Arg) -> String {
+        if arg.get_action().takes_values() {
+            let names = arg.get_value_names().map(|n| n.join(" ")).unwrap_or_else(|| arg.get_id().to_string());
+            format!("takes {names}")
+        } else {
+            "a switch".to_string()
+        }
+    }
+
+    fn default(arg: &clap::Arg) -> Vec<String> {
+        arg.get_default_values().iter().map(|d| d.to_string_lossy().into_owned()).collect()
+    }
+
+    /// Flags whose default differs by subcommand, and why (a new one is a decision, not an accident).
+    const OWN_DEFAULTS: [(&str, &str); 4] = [
+        ("demo", "iters"),        // a demo trains briefly
+        ("demo", "batch"),        // likewise
+        ("bench-train", "iters"), // iterations timed, not trained to convergence
+        ("out-dir", "*"),         // each command's folder is named after it
+    ];
+
+    /// Every long flag means the same in every subcommand that has it: the same kind (switch or
+    /// value) and value name, and the same default but for [`OWN_DEFAULTS`].
+    #[test]
+    fn every_flag_has_one_meaning() {
+        let mut cli = Cli::command();
+        cli.build();
+        let mut seen: BTreeMap<String, (String, String, Vec<String>)> = BTreeMap::new();
+        let mut clashes = Vec::new();
+        for sub in cli.get_subcommands() {
+            let name = sub.get_name();
+            for arg in sub.get_arguments() {
+                let Some(long) = arg.get_long() else { continue };
+                let own = OWN_DEFAULTS.iter().any(|&(a, b)| (a == name && b == long) || (a == long && b == "*"));
+                let here = (name.to_string(), kind(arg), if own { Vec::new() } else { default(arg) });
+                match seen.get(long) {
+                    Some((first, k, d)) if *k != here.1 || (!own && !d.is_empty() && *d != here.2) => {
+                        clashes.push(format!("--{long}: {first} {k} {d:?}, {name} {} {:?}", here.1, here.2));
+                    }
+                    Some(_) => {}
+                    None => {
+                        seen.insert(long.to_string(), here);
+                    }
+                }
+            }
+        }
+        assert!(clashes.is_empty(), "flags with two meanings:\n{}", clashes.join("\n"));
+        // A weight file is --predictor or --classifier; the model to make is --model.
+        for gone in ["weights", "rollout", "kind", "out"] {
+            assert!(!seen.contains_key(gone), "--{gone}");
+        }
+        assert_eq!(seen["frames"].2, ["25"], "predict and stream predict 25 frames unless told");
+    }
+}

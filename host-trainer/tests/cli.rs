@@ -72,7 +72,8 @@ fn train_eval_export_on_tiny_synthetic_data() {
     let (predictor, classifier, report) = (dir.path("p.imw"), dir.path("c.imw"), dir.path("report.json"));
     let common = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--iters", "2", "--batch", "4"];
     ok(&[&["train"], &common[..], &["--quiet", "--stride", "20", "-o", s(&predictor)]].concat());
-    ok(&[&["train"], &common[..], &["--classifier", "--quiet", "--stride", "20", "-o", s(&classifier)]].concat());
+    ok(&[&["train"], &common[..], &["--model", "classifier", "--quiet", "--stride", "20", "-o", s(&classifier)]]
+        .concat());
     // A planned batch order (2 iterations × 4 windows: u32 indices, then reversal bytes) with a warm-up; a file of
     // the wrong length is refused, naming it.
     let (order, bad_order) = (dir.path("order.bin"), dir.path("bad-order.bin"));
@@ -93,7 +94,7 @@ fn train_eval_export_on_tiny_synthetic_data() {
         "9",
         "--stride",
         "10",
-        "--weights",
+        "--predictor",
         s(&predictor),
         "--classifier",
         s(&classifier),
@@ -128,7 +129,7 @@ fn train_eval_export_on_tiny_synthetic_data() {
     // The int8 models: same metrics, labelled as int8, close to the f32 figures.
     let int8_report = dir.path("report-int8.json");
     let args = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--stride", "10", "--int8"];
-    let models = ["--weights", s(&predictor), "--classifier", s(&classifier), "--json", s(&int8_report)];
+    let models = ["--predictor", s(&predictor), "--classifier", s(&classifier), "--json", s(&int8_report)];
     ok(&[&["eval"], &args[..], &models[..]].concat());
     let int8: Value = serde_json::from_str(&std::fs::read_to_string(&int8_report).unwrap()).unwrap();
     assert_eq!(int8.pointer("/models/predictor/storage").and_then(Value::as_str), Some("int8"));
@@ -136,11 +137,11 @@ fn train_eval_export_on_tiny_synthetic_data() {
     assert!((int8_body - f32_body).abs() <= 0.05 * f32_body, "int8 body L2 {int8_body} vs f32 {f32_body}");
     // export round-trips the file byte for byte.
     let exported = dir.path("exported.imw");
-    ok(&["export", "--weights", s(&predictor), "-o", s(&exported)]);
+    ok(&["export", s(&predictor), "-o", s(&exported)]);
     assert_eq!(std::fs::read(&predictor).unwrap(), std::fs::read(&exported).unwrap());
     // export --int8 writes an int8 weight file (build.rs takes it as is): about a quarter of the size.
     let quantized = dir.path("quantized.imw");
-    ok(&["export", "--int8", "--weights", s(&predictor), "-o", s(&quantized)]);
+    ok(&["export", "--int8", s(&predictor), "-o", s(&quantized)]);
     let (f32_len, int8_len) =
         (std::fs::metadata(&predictor).unwrap().len(), std::fs::metadata(&quantized).unwrap().len());
     assert!(int8_len * 3 < f32_len, "int8 file {int8_len} B, f32 file {f32_len} B");
@@ -155,7 +156,8 @@ fn ablation_runs_in_parallel_prints_its_runs_and_merges_their_reports() {
     let out = dir.path("study");
     let tiny = ["--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--iters", "2", "--batch", "4"];
     let common =
-        [&["ablation"], &tiny[..], &["--stride", "20", "--eval-stride", "50", "--quiet", "--out", s(&out)]].concat();
+        [&["ablation"], &tiny[..], &["--stride", "20", "--eval-stride", "50", "--quiet", "--out-dir", s(&out)]]
+            .concat();
     let table = ok(&[&common[..], &["--seeds", "1,2", "--jobs", "2"]].concat());
     assert!(table.contains("| + L_rer |") && table.contains(" ± "), "{table}");
     assert!(out.join("runs/lrer-s2.json").exists() && out.join("runs/simlpe-s1.imw").exists());
@@ -199,8 +201,9 @@ fn one_shot_predictor_trains_evaluates_and_predicts() {
         &[&["train"], &common[..], &quiet[..], &["--init", s(&predictor), "--horizon", "10", "-o", s(&tuned)]].concat(),
     );
     assert!(err.contains("--horizon 10 disagrees with --init") && err.contains("predicts 25 frames"), "{err}");
-    let err =
-        fails(&[&["train"], &common[..], &quiet[..], &["--classifier", "--horizon", "25", "-o", s(&tuned)]].concat());
+    let err = fails(
+        &[&["train"], &common[..], &quiet[..], &["--model", "classifier", "--horizon", "25", "-o", s(&tuned)]].concat(),
+    );
     assert!(err.contains("--horizon 25") && err.contains("classifier predicts 10 frames"), "{err}");
     let err = fails(&[&["train"], &common[..], &["--horizon", "15", "-o", s(&tuned)]].concat());
     assert!(err.contains("horizon must be 10") && err.contains("or 25"), "{err}");
@@ -208,7 +211,7 @@ fn one_shot_predictor_trains_evaluates_and_predicts() {
     assert!(help.contains("25 (one-shot: a 25-frame prediction is one forward pass)"), "{help}");
 
     let eval = ["eval", "--synthetic", "--synthetic-trials", "20", "--test-fold", "9", "--stride", "10"];
-    let table = ok(&[&eval[..], &["--weights", s(&predictor), "--json", s(&report)]].concat());
+    let table = ok(&[&eval[..], &["--predictor", s(&predictor), "--json", s(&report)]].concat());
     assert!(table.contains("25-frame one-shot prediction (1 forward pass, 25 frames per forward)"), "{table}");
     let json: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(number(&json, "/models/predictor/frames_per_forward"), 25.0);
@@ -217,7 +220,7 @@ fn one_shot_predictor_trains_evaluates_and_predicts() {
 
     let window = window_csv(&dir, "window.csv", None);
     // The default predictor sees its window from the end effector: the point comes with the window.
-    let predict = ["predict", "--weights", s(&predictor), "--window", s(&window), "--intention", "0"];
+    let predict = ["predict", "--predictor", s(&predictor), "--window", s(&window), "--intention", "0"];
     let predict = [&predict[..], &["--end-effector", "0.5,-0.2,1.0"]].concat();
     let err = fails(&[&predict[..7], &["--frames", "25"]].concat());
     assert!(err.contains("--end-effector X,Y,Z"), "{err}");
@@ -248,11 +251,11 @@ fn window_csv(dir: &TempDir, name: &str, edit: Option<(usize, &str)>) -> PathBuf
 fn bad_inputs_fail_with_clear_messages() {
     let dir = TempDir::new("bad");
     let (predictor, classifier) = (dir.path("p.imw"), dir.path("c.imw"));
-    ok(&["init", "--kind", "predictor", "-o", s(&predictor)]);
-    ok(&["init", "--kind", "classifier", "-o", s(&classifier)]);
+    ok(&["init", "--model", "predictor", "-o", s(&predictor)]);
+    ok(&["init", "--model", "classifier", "-o", s(&classifier)]);
     let good = window_csv(&dir, "good.csv", None);
-    let predicted = ok(&["predict", "--weights", s(&predictor), "--window", s(&good), "--intention", "0"]);
-    assert_eq!(predicted.lines().count(), 10);
+    let predicted = ok(&["predict", "--predictor", s(&predictor), "--window", s(&good), "--intention", "0"]);
+    assert_eq!(predicted.lines().count(), 25, "--frames defaults to 25, as in stream");
 
     let short_row = vec!["1"; 26].join(",");
     // (file, (line, replacement text), expected message)
@@ -264,14 +267,14 @@ fn bad_inputs_fail_with_clear_messages() {
     ];
     for (name, edit, message) in cases {
         let path = window_csv(&dir, name, Some((edit.0, edit.1.as_str())));
-        let err = fails(&["predict", "--weights", s(&predictor), "--window", s(&path), "--intention", "1"]);
+        let err = fails(&["predict", "--predictor", s(&predictor), "--window", s(&path), "--intention", "1"]);
         assert!(err.contains(message) && err.contains(name), "{name}: {err}");
     }
-    let err = fails(&["predict", "--weights", s(&classifier), "--window", s(&good), "--intention", "0"]);
+    let err = fails(&["predict", "--predictor", s(&classifier), "--window", s(&good), "--intention", "0"]);
     assert!(err.contains("expected a predictor weight file"), "{err}");
-    let err = fails(&["classify", "--weights", s(&predictor), "--window", s(&good)]);
+    let err = fails(&["classify", "--classifier", s(&predictor), "--window", s(&good)]);
     assert!(err.contains("expected a classifier weight file"), "{err}");
-    let err = fails(&["eval", "--data", s(&dir.path("missing")), "--weights", s(&predictor)]);
+    let err = fails(&["eval", "--data", s(&dir.path("missing")), "--predictor", s(&predictor)]);
     assert!(err.contains("missing"), "{err}");
     // A trial CSV with a short row: the error names the file and the line.
     let trials = dir.path("trials");
@@ -323,7 +326,7 @@ fn import_pth_then_predict_and_classify_reproduce_golden_case() {
     let window = golden_window(&dir, case);
     let run0 = &case["runs"][0];
     let intention = run0["intention"].as_u64().unwrap().to_string();
-    let stdout = ok(&["predict", "--weights", s(&predictor), "--window", s(&window), "--intention", &intention]);
+    let stdout = ok(&["predict", "--predictor", s(&predictor), "--window", s(&window), "--intention", &intention]);
     let ours: Vec<f64> = stdout.split([',', '\n']).filter(|t| !t.is_empty()).map(|t| t.parse().unwrap()).collect();
     let want = numbers(&run0["forward"]);
     assert_eq!(ours.len(), want.len());
@@ -334,7 +337,7 @@ fn import_pth_then_predict_and_classify_reproduce_golden_case() {
     let golden = read("classifier_classifier_best.json");
     let case = &golden["cases"][0];
     let window = golden_window(&dir, case);
-    let stdout = ok(&["classify", "--weights", s(&classifier), "--window", s(&window)]);
+    let stdout = ok(&["classify", "--classifier", s(&classifier), "--window", s(&window)]);
     let logits: Vec<f64> = stdout.lines().next().unwrap().split(',').skip(1).map(|t| t.parse().unwrap()).collect();
     let want = numbers(&case["forward"]["logits"]);
     let worst = max_abs_difference(logits.iter().copied().zip(want.iter().copied()));
@@ -372,7 +375,7 @@ fn train_and_eval_on_the_iri_layout() {
         "{stderr}"
     );
     let report = dir.path("r.json");
-    ok(&[&["eval"], &data[..], &["--weights", s(&predictor), "--json", s(&report)]].concat());
+    ok(&[&["eval"], &data[..], &["--predictor", s(&predictor), "--json", s(&report)]].concat());
     let json: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(number(&json, "/data/windows"), 6.0);
 }

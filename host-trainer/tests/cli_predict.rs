@@ -48,14 +48,14 @@ fn assert_fails_with(out: &Output, needle: &str) {
 fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
     let dir = temp_dir("fresh");
     let (p, c, w) = (dir.join("p.imw"), dir.join("c.imw"), dir.join("w.csv"));
-    assert!(intentmotion(&["init", "--kind", "predictor", "-o", path(&p)]).status.success());
-    assert!(intentmotion(&["init", "--kind", "classifier", "-o", path(&c)]).status.success());
+    assert!(intentmotion(&["init", "--model", "predictor", "-o", path(&p)]).status.success());
+    assert!(intentmotion(&["init", "--model", "classifier", "-o", path(&c)]).status.success());
     let rows = walking_window();
     std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
 
     // A fresh predictor repeats the last frame (siMLPe initialisation).
     let out =
-        intentmotion(&["predict", "--weights", path(&p), "--window", path(&w), "--intention", "1", "--frames", "25"]);
+        intentmotion(&["predict", "--predictor", path(&p), "--window", path(&w), "--intention", "1", "--frames", "25"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let predicted = stdout_rows(&out);
     assert_eq!(predicted.len(), 25);
@@ -66,7 +66,7 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
             assert!((v - want).abs() < 1e-4, "{v} vs last frame {want}");
         }
     }
-    let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w), "--rollout", path(&p)]);
+    let out = intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w), "--predictor", path(&p)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let lines: Vec<String> = String::from_utf8_lossy(&out.stdout).lines().map(str::to_string).collect();
     assert!(lines[0].starts_with("logits,") && lines[0].split(',').count() == 3, "{lines:?}");
@@ -90,25 +90,33 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
         let bad = dir.join(format!("{name}.csv"));
         std::fs::write(&bad, text).unwrap_or_else(|e| panic!("{e}"));
         assert_fails_with(
-            &intentmotion(&["predict", "--weights", path(&p), "--window", path(&bad), "--intention", "0"]),
+            &intentmotion(&["predict", "--predictor", path(&p), "--window", path(&bad), "--intention", "0"]),
             needle,
         );
     }
     // Wrong model kind, wrong intention, missing and corrupt files.
     assert_fails_with(
-        &intentmotion(&["predict", "--weights", path(&c), "--window", path(&w), "--intention", "0"]),
+        &intentmotion(&["predict", "--predictor", path(&c), "--window", path(&w), "--intention", "0"]),
         "expected a predictor",
     );
     assert_fails_with(
-        &intentmotion(&["classify", "--weights", path(&p), "--window", path(&w)]),
+        &intentmotion(&["classify", "--classifier", path(&p), "--window", path(&w)]),
         "expected a classifier",
     );
     assert_fails_with(
-        &intentmotion(&["predict", "--weights", path(&p), "--window", path(&w), "--intention", "2"]),
+        &intentmotion(&["predict", "--predictor", path(&p), "--window", path(&w), "--intention", "2"]),
         "intention must be 0",
     );
     assert_fails_with(
-        &intentmotion(&["predict", "--weights", path(&dir.join("none.imw")), "--window", path(&w), "--intention", "0"]),
+        &intentmotion(&[
+            "predict",
+            "--predictor",
+            path(&dir.join("none.imw")),
+            "--window",
+            path(&w),
+            "--intention",
+            "0",
+        ]),
         "none.imw",
     );
     let mut corrupt = std::fs::read(&p).unwrap_or_else(|e| panic!("{e}"));
@@ -116,7 +124,7 @@ fn predict_and_classify_with_fresh_weights_and_reject_bad_input() {
     let bad = dir.join("corrupt.imw");
     std::fs::write(&bad, corrupt).unwrap_or_else(|e| panic!("{e}"));
     assert_fails_with(
-        &intentmotion(&["predict", "--weights", path(&bad), "--window", path(&w), "--intention", "0"]),
+        &intentmotion(&["predict", "--predictor", path(&bad), "--window", path(&w), "--intention", "0"]),
         "checksum mismatch",
     );
     let _ = std::fs::remove_dir_all(&dir);
@@ -135,7 +143,7 @@ fn a_gripper_path_classifier_reads_the_end_effector_from_the_window_rows() {
         args.extend_from_slice(kind);
         intentmotion(&args)
     };
-    let out = train(&["--classifier"], &c);
+    let out = train(&["--model", "classifier"], &c);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_fails_with(&train(&[], &dir.join("p.imw")), "only a classifier reads the gripper's path");
     let rows = walking_window();
@@ -144,20 +152,20 @@ fn a_gripper_path_classifier_reads_the_end_effector_from_the_window_rows() {
         rows.iter().enumerate().map(|(t, r)| [&r[..], &[0.9, -0.3 + 0.01 * t as f64, 1.1]].concat()).collect();
     std::fs::write(&w30, window_csv(&with_path)).unwrap_or_else(|e| panic!("{e}"));
     assert_fails_with(
-        &intentmotion(&["classify", "--weights", path(&c), "--window", path(&w), "--end-effector", "0.9,-0.3,1.1"]),
+        &intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w), "--end-effector", "0.9,-0.3,1.1"]),
         "a window CSV of 30 values per row",
     );
-    let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30)]);
+    let out = intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w30)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_fails_with(
-        &intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30), "--end-effector", "0.9,0.2,1.1"]),
+        &intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w30), "--end-effector", "0.9,0.2,1.1"]),
         "leave out --end-effector",
     );
     let logits = |out: &Output| String::from_utf8_lossy(&out.stdout).lines().next().map(str::to_string);
     // The path is read: another path, another answer.
     let other: Vec<Vec<f64>> = with_path.iter().map(|r| [&r[..27], &[0.9, -0.3, 1.6]].concat()).collect();
     std::fs::write(&w30, window_csv(&other)).unwrap_or_else(|e| panic!("{e}"));
-    let moved = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w30)]);
+    let moved = intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w30)]);
     assert!(moved.status.success() && logits(&moved) != logits(&out), "{:?} {:?}", logits(&moved), logits(&out));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -187,21 +195,21 @@ fn predict_takes_an_intention_only_with_an_embedding() {
     ];
     let out = intentmotion(&train);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(intentmotion(&["init", "--kind", "predictor", "-o", path(&p)]).status.success());
-    assert!(intentmotion(&["init", "--kind", "classifier", "-o", path(&c)]).status.success());
+    assert!(intentmotion(&["init", "--model", "predictor", "-o", path(&p)]).status.success());
+    assert!(intentmotion(&["init", "--model", "classifier", "-o", path(&c)]).status.success());
     let rows = walking_window();
     std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
     let predict = |weights: &Path, extra: &[&str]| {
-        intentmotion(&[&["predict", "--weights", path(weights), "--window", path(&w)], extra].concat())
+        intentmotion(&[&["predict", "--predictor", path(weights), "--window", path(&w)], extra].concat())
     };
 
     // siMLPe: no --intention; the rollout's first 10 frames are the one forward.
-    let rollout = predict(&simlpe, &["--frames", "25"]);
+    let rollout = predict(&simlpe, &[]);
     assert!(rollout.status.success(), "{}", String::from_utf8_lossy(&rollout.stderr));
-    let forward = predict(&simlpe, &[]);
+    let forward = predict(&simlpe, &["--frames", "10"]);
     assert!(forward.status.success(), "{}", String::from_utf8_lossy(&forward.stderr));
     let (rollout, forward) = (stdout_rows(&rollout), stdout_rows(&forward));
-    assert_eq!((rollout.len(), forward.len()), (25, 10));
+    assert_eq!((rollout.len(), forward.len()), (25, 10), "--frames defaults to 25");
     assert!(rollout.iter().all(|row| row.len() == 27 && row.iter().all(|v| v.parse::<f32>().is_ok())));
     assert_eq!(rollout[..10], forward[..]);
     assert_fails_with(
@@ -213,12 +221,12 @@ fn predict_takes_an_intention_only_with_an_embedding() {
     // IntentMotion: --intention or --classifier, not neither and not both.
     assert_fails_with(&predict(&p, &["--frames", "25"]), "needs --intention 0 (collaborative) or 1");
     assert_fails_with(&predict(&p, &["--intention", "0", "--classifier", path(&c)]), "cannot be used with");
-    let class = stdout_rows(&intentmotion(&["classify", "--weights", path(&c), "--window", path(&w)]))[1][1].clone();
-    let chosen = predict(&p, &["--classifier", path(&c)]);
+    let class = stdout_rows(&intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w)]))[1][1].clone();
+    let chosen = predict(&p, &["--classifier", path(&c), "--frames", "10"]);
     assert!(chosen.status.success(), "{}", String::from_utf8_lossy(&chosen.stderr));
     assert!(String::from_utf8_lossy(&chosen.stderr).contains(&format!("intention chosen by the classifier: {class}")));
-    assert_eq!(stdout_rows(&chosen), stdout_rows(&predict(&p, &["--intention", &class])));
-    let chosen = predict(&p, &["--classifier", path(&c), "--frames", "25"]);
+    assert_eq!(stdout_rows(&chosen), stdout_rows(&predict(&p, &["--intention", &class, "--frames", "10"])));
+    let chosen = predict(&p, &["--classifier", path(&c)]);
     assert!(
         String::from_utf8_lossy(&chosen.stderr).contains("mode of 3"),
         "{}",
@@ -266,7 +274,7 @@ fn golden_case_from_the_command_line() {
         for (frames, key) in [("10", "forward"), ("25", "rollout25")] {
             let out = intentmotion(&[
                 "predict",
-                "--weights",
+                "--predictor",
                 path(&p),
                 "--window",
                 path(&w),
@@ -288,7 +296,7 @@ fn golden_case_from_the_command_line() {
     let case = &golden["cases"][0];
     let rows: Vec<Vec<f64>> = case["input"].as_array().into_iter().flatten().map(numbers_row).collect();
     std::fs::write(&w, window_csv(&rows)).unwrap_or_else(|e| panic!("{e}"));
-    let out = intentmotion(&["classify", "--weights", path(&c), "--window", path(&w), "--rollout", path(&p)]);
+    let out = intentmotion(&["classify", "--classifier", path(&c), "--window", path(&w), "--predictor", path(&p)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     let lines: Vec<&str> = text.lines().collect();

@@ -63,7 +63,7 @@ fn device(drop_at: Option<usize>) -> String {
 
 fn stream(port: &str, extra: &[&str]) -> Output {
     let (p, c) = (weights("predictor.imw"), weights("classifier.imw"));
-    let mut args = vec!["stream", "--port", port, "--synthetic", "0", "--every", "10", "--timeout-ms", "20000"];
+    let mut args = vec!["stream", "--port", port, "--synthetic-trial", "0", "--every", "10", "--timeout-ms", "20000"];
     args.extend(["--reference-predictor", p.to_str().unwrap_or_default()]);
     args.extend(["--reference-classifier", c.to_str().unwrap_or_default()]);
     args.extend(extra);
@@ -160,6 +160,47 @@ fn millimetre_replies_equal_the_reference() {
     }
 }
 
+/// Packed replies (`--encoding packed`) equal the reference's, decode to the whole millimetres
+/// of the text replies to the same lines, and are about a fifth of their size.
+#[test]
+fn packed_replies_decode_to_the_millimetre_text() {
+    let run = |extra: &[&str]| {
+        let out = stream(&device(None), &[&["--rate", "0", "--unit", "mm"], extra].concat());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        stdout_lines(&out)
+    };
+    let (text, packed) = (run(&[]), run(&["--encoding", "packed"]));
+    let ((text_summary, text), (packed_summary, packed)) = (
+        text.split_last().unwrap_or_else(|| panic!("no output")),
+        packed.split_last().unwrap_or_else(|| panic!("no output")),
+    );
+    assert!(!packed.is_empty() && packed.len() == text.len(), "{packed:?}");
+    for (t, p) in text.iter().zip(packed) {
+        let t: serde_json::Value = serde_json::from_str(t).unwrap_or_else(|e| panic!("{t}: {e}"));
+        let p: serde_json::Value = serde_json::from_str(p).unwrap_or_else(|e| panic!("{p}: {e}"));
+        assert_eq!(p["match"], true, "{p}");
+        assert_eq!(p["reply"]["intention"], t["reply"]["intention"]);
+        let want: Vec<i32> = t["reply"]["prediction"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .flat_map(|row| row.as_array().cloned().unwrap_or_default())
+            .map(|n| n.as_f64().map_or(i32::MIN, |mm| mm as i32))
+            .collect();
+        assert_eq!(want.len(), 25 * 27, "{t}");
+        let body = p["reply"]["packed"].as_str().unwrap_or_else(|| panic!("{p}"));
+        let mut got = vec![0; 25 * 27];
+        assert_eq!(intentmotion_core::protocol::packed::decode(body.as_bytes(), 27, &mut got), Ok(25 * 27), "{p}");
+        assert_eq!(got, want, "{p}");
+    }
+    let reply_bytes = |summary: &str| -> f64 {
+        let n = summary.split("prediction reply ").nth(1).and_then(|s| s.split(' ').next());
+        n.and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{summary}"))
+    };
+    let (text_bytes, packed_bytes) = (reply_bytes(text_summary), reply_bytes(packed_summary));
+    assert!(packed_bytes < 0.5 * text_bytes, "{packed_summary} against {text_summary}");
+}
+
 /// The negative control of the comparison: a device whose predictor differs from the reference
 /// must fail the run, every prediction line saying `"match":false`.
 #[test]
@@ -180,11 +221,16 @@ fn a_device_that_computes_something_else_fails_the_run() {
 
 #[test]
 fn stream_rejects_bad_reply_options() {
-    for (flag, value) in
-        [("--joints", "left-foot"), ("--joints", "512"), ("--decimals", "7"), ("--horizons", "5,x"), ("--unit", "cm")]
-    {
+    for (flag, value) in [
+        ("--joints", "left-foot"),
+        ("--joints", "512"),
+        ("--decimals", "7"),
+        ("--horizons", "5,x"),
+        ("--unit", "cm"),
+        ("--encoding", "binary"),
+    ] {
         let out = Command::new(env!("CARGO_BIN_EXE_intentmotion"))
-            .args(["stream", "--port", "tcp:127.0.0.1:1", "--synthetic", "0", flag, value])
+            .args(["stream", "--port", "tcp:127.0.0.1:1", "--synthetic-trial", "0", flag, value])
             .output()
             .unwrap_or_else(|e| panic!("spawn: {e}"));
         assert!(!out.status.success(), "{flag} {value}");
@@ -212,7 +258,7 @@ fn stream_reopens_a_dropped_link_and_counts_the_lost_reply() {
 #[test]
 fn stream_rejects_a_bad_port() {
     let out = Command::new(env!("CARGO_BIN_EXE_intentmotion"))
-        .args(["stream", "--port", "tcp:nowhere", "--synthetic", "0"])
+        .args(["stream", "--port", "tcp:nowhere", "--synthetic-trial", "0"])
         .output()
         .unwrap_or_else(|e| panic!("spawn: {e}"));
     assert!(!out.status.success());

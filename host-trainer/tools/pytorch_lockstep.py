@@ -14,14 +14,14 @@ Needs numpy and torch (CPU). It is not part of the test suite: run it by hand, e
 track of ../shared/datasets/dhd-handover (see the README, "Same batches as PyTorch"):
 
     D=../shared/datasets/dhd-handover
-    intentmotion init --kind predictor-no-intention --seed 888 -o init.imw
+    intentmotion init --model predictor-no-intention --seed 888 -o init.imw
     python3 host-trainer/tools/pytorch_lockstep.py order --data $D/giver --folds $D/folds.csv --test-fold 9 -o order.bin
     intentmotion train --data $D/giver --folds $D/folds.csv --test-fold 9 --recipe simlpe --init init.imw \\
         --batch-order order.bin -o ours.imw --history ours.json
     python3 host-trainer/tools/pytorch_lockstep.py train --data $D/giver --folds $D/folds.csv --test-fold 9 \\
         --init init.imw --batch-order order.bin -o torch.imw --losses torch.json
     python3 host-trainer/tools/pytorch_lockstep.py compare ours.json torch.json
-    intentmotion eval --data $D/giver --folds $D/folds.csv --test-fold 9 --weights torch.imw --json torch.eval.json
+    intentmotion eval --data $D/giver --folds $D/folds.csv --test-fold 9 --predictor torch.imw --json torch.eval.json
 
 Batch order file (the trainer's `BatchPlan`): per iteration, BATCH window indices (u32 LE, into
 the training windows: trials sorted by file name, then window start), then BATCH reversal bytes.
@@ -77,7 +77,7 @@ def read_weights(path):
     dims, length, crc = tuple(fields[:8]), fields[8], fields[9]
     payload = raw[HEADER.size:]
     if (magic, version, kind, storage, dims) != (b"IMWF", 1, KIND_SIMLPE, STORAGE_F32, DIMS):
-        sys.exit(f"{path}: not a version-1 f32 siMLPe weight file (intentmotion init --kind predictor-no-intention)")
+        sys.exit(f"{path}: not a version-1 f32 siMLPe weight file (intentmotion init --model predictor-no-intention)")
     if length != len(payload) or crc != zlib.crc32(payload):
         sys.exit(f"{path}: payload length or CRC-32 does not match the header")
     values = np.frombuffer(payload, "<f4")

@@ -3,7 +3,7 @@
 //!
 //! This page is the reference of the wire format; the code is one file per part: `request` (a
 //! line → [`Request`]), `session` ([`Session`] executes it), `reply` ([`Response`] → reply line,
-//! [`write_reply`]), `error` ([`ProtocolError`] and its codes) and `line_buffer` ([`LineBuffer`]:
+//! [`write_reply`]), [`packed`] (the packed numbers of a prediction reply, both ways), `error` ([`ProtocolError`] and its codes) and `line_buffer` ([`LineBuffer`]:
 //! received bytes → lines).
 //!
 //! # Messages
@@ -14,6 +14,7 @@
 //! | `{"cmd":"predict","intention":0}` | next 10 frames for intention 0 (collaborative) or 1 | `{"prediction":[[27 numbers] × 10],"intention":0}` |
 //! | `{"cmd":"predict","intention":1,"frames":25}` | 25 frames (`frames`: 10 or 25, default 10): one forward of a one-shot predictor, a 3-step rollout of a 10-frame one | `{"prediction":[[…] × 25],"intention":1}` |
 //! | `{"cmd":"predict","frames":25,"select":64,"horizons":[5,10,15,20,25],"decimals":3}` | compact reply options of any predict command, each optional: `select` a joint mask (1..=511, default 511) of the joints written, `horizons` the predicted frame numbers written (strictly increasing, 1..=`frames`; default all), `decimals` fixed decimals 0..=6 for every number (default: shortest round trip), `unit` `"m"` (default) or `"mm"` (millimetres: the value × 1000, with 0 decimals unless `decimals` is given) | `{"prediction":[[0.412,-0.118,1.093],…],"intention":1}`: per frame (the 5th, 10th, …) x, y, z of each selected joint in joint order (here the right wrist), 3 decimals; with `"unit":"mm"` and no `decimals`: `[[412,-118,1093],…]` |
+//! | `{"cmd":"predict","frames":25,"encoding":"packed"}` | any predict command, its numbers packed ([`packed`]): integer quanta (1 mm unless `decimals` says otherwise: 10^`decimals` per unit), each frame's as differences from the frame before, zigzag varints, base64; with `select` and `horizons` as in text (`encoding` `"text"` is the default) | `{"packed":"6AewCfgK…","intention":1}`: a 25-frame full-body prediction in about 960 bytes instead of 3,400 (whole millimetres) or 7,400 (shortest text) |
 //! | `{"cmd":"predict"}` (optionally `"frames":25`) | the pipeline: the classifier labels the observed window, the predictor predicts with that label (each model runs once; with [`Session::with_classifier_every`] the verdict is reused for up to k frames) | `{"prediction":[…],"intention":1}` |
 //! | `{"cmd":"classify"}` | intention of the current window | `{"intention":1,"logits":[-0.3,1.2]}` |
 //! | `{"cmd":"reset"}` | forget all frames | `{"ok":"reset"}` |
@@ -40,11 +41,11 @@
 //! |---|---|
 //! | `line_too_long` | more than [`LINE_CAPACITY`] bytes before the newline ([`LineBuffer`]) |
 //! | `malformed` | not one JSON object of the right types: torn line, `NaN`/`Infinity` tokens, negative `t` or `decimals`, a `unit` that is not a string, `horizons` not an array of integers, trailing bytes, an unknown field's value nested more than [`MAX_SKIP_DEPTH`] deep |
-//! | `unknown_field`, `duplicate_field` | a key other than `t joints valid ee cmd intention frames select horizons decimals unit`, or one given twice |
+//! | `unknown_field`, `duplicate_field` | a key other than `t joints valid ee cmd intention frames select horizons decimals unit encoding`, or one given twice |
 //! | `missing_field`, `unexpected_field` | a frame without `t` or `joints`; a field that does not belong to the message (`valid` or `ee` in a command, `decimals` in a frame or `classify`) |
 //! | `wrong_length` | `joints` does not hold 27 numbers |
 //! | `bad_number` | a joint value that is not a finite `f32`: `null`, or beyond ±3.4e38 |
-//! | `bad_value` | `ee` not 3 numbers within ±20 m, unknown `cmd`, `intention` not 0/1, `frames` not 10/25, `decimals` above 6, `unit` not `"m"`/`"mm"`, `select` 0 or above 511, `horizons` empty, not increasing, 0, or beyond `frames` |
+//! | `bad_value` | `ee` not 3 numbers within ±20 m, unknown `cmd`, `intention` not 0/1, `frames` not 10/25, `decimals` above 6, `unit` not `"m"`/`"mm"`, `select` 0 or above 511, `horizons` empty, not increasing, 0, or beyond `frames`, `encoding` not `"text"`/`"packed"` |
 //! | `bad_mask` | `valid` ≥ 512 |
 //! | `out_of_order` | `t` not after the last accepted frame |
 //! | `not_ready` | a command before 50 usable frames |
@@ -77,6 +78,7 @@
 pub mod checksum;
 mod error;
 mod line_buffer;
+pub mod packed;
 mod reply;
 mod request;
 mod session;

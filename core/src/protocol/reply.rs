@@ -39,12 +39,16 @@ pub struct ReplyFormat {
     pub joints: u16,
     /// The predicted frames written, bit `n - 1` = frame `n` (in order).
     pub horizons: u32,
+    /// `"encoding":"packed"`: the numbers as one base64 string of integer quanta
+    /// ([`packed`](super::packed); `decimals` then sets the quantum, 1 mm by default) instead of
+    /// decimal text.
+    pub packed: bool,
 }
 
 impl ReplyFormat {
     /// Every number of every frame, shortest round-trip text: the reply without options.
     pub const FULL: Self =
-        Self { decimals: None, millimetres: false, joints: ALL_JOINTS, horizons: Self::ALL_HORIZONS };
+        Self { decimals: None, millimetres: false, joints: ALL_JOINTS, horizons: Self::ALL_HORIZONS, packed: false };
     /// The most decimals a command can ask for (micrometres).
     pub const MAX_DECIMALS: u8 = 6;
     /// Bits 0..25: every predicted frame.
@@ -143,25 +147,27 @@ struct FrameReply {
 }
 
 /// Writes `{"prediction":[[…],…],"intention":I}`: the frames and joints of `format`, each
-/// number as `format` says (in millimetres: the `f32` product `value × 1000`). Without options the same text as serde-json-core writes for
-/// `{prediction: frames, intention}`.
+/// number as `format` says (in millimetres: the `f32` product `value × 1000`). Without options
+/// the same text as serde-json-core writes for `{prediction: frames, intention}`. Packed:
+/// `{"packed":"…","intention":I}` ([`packed`](super::packed)).
 fn write_prediction<W: fmt::Write>(
     w: &mut W,
     frames: &[Frame],
     intention: Intention,
     format: ReplyFormat,
 ) -> fmt::Result {
+    if format.packed {
+        w.write_str("{\"packed\":\"")?;
+        let scale = super::packed::quantum_scale(format.decimals, format.millimetres);
+        super::packed::write_packed(w, selected(frames, format), scale)?;
+        return write!(w, "\",\"intention\":{}}}", intention.label());
+    }
     let (scale, decimals) =
         if format.millimetres { (1000.0, format.decimals.or(Some(0))) } else { (1.0, format.decimals) };
-    let chosen = |mask: u32, index: usize| {
-        u32::try_from(index).ok().and_then(|i| mask.checked_shr(i)).is_some_and(|m| m & 1 == 1)
-    };
     w.write_str("{\"prediction\":[")?;
-    let rows = frames.iter().enumerate().filter(|&(n, _)| chosen(format.horizons, n));
-    for (row, (_, frame)) in rows.enumerate() {
+    for (row, values) in selected(frames, format).enumerate() {
         w.write_str(if row == 0 { "[" } else { ",[" })?;
-        let values = frame.chunks_exact(3).enumerate().filter(|&(j, _)| chosen(format.joints.into(), j));
-        for (i, value) in values.flat_map(|(_, xyz)| xyz).enumerate() {
+        for (i, value) in values.enumerate() {
             if i > 0 {
                 w.write_char(',')?;
             }
@@ -170,6 +176,21 @@ fn write_prediction<W: fmt::Write>(
         w.write_char(']')?;
     }
     write!(w, "],\"intention\":{}}}", intention.label())
+}
+
+/// The values a reply holds: for each frame of `format.horizons`, x, y, z of each joint of
+/// `format.joints`, in order.
+fn selected(frames: &[Frame], format: ReplyFormat) -> impl Iterator<Item = impl Iterator<Item = &f32>> {
+    let chosen = |mask: u32, index: usize| {
+        u32::try_from(index).ok().and_then(|i| mask.checked_shr(i)).is_some_and(|m| m & 1 == 1)
+    };
+    frames.iter().enumerate().filter(move |&(n, _)| chosen(format.horizons, n)).map(move |(_, frame)| {
+        frame
+            .chunks_exact(3)
+            .enumerate()
+            .filter(move |&(j, _)| chosen(format.joints.into(), j))
+            .flat_map(|(_, xyz)| xyz)
+    })
 }
 
 /// One reply number: `decimals` fixed decimals, else (or when it is [`ReplyFormat::FIXED_LIMIT`]
@@ -231,6 +252,14 @@ mod tests {
         assert_eq!(super::super::checksum::seal(&mut buf, len), Ok(REPLY_CAPACITY), "sealed, it fills the buffer");
         assert_eq!(write_reply(&result, &mut buf[..100]), Err(ReplyTooLong { capacity: 100 }));
         assert!(ReplyTooLong { capacity: 5 }.to_string().contains("REPLY_CAPACITY"));
+        // Packed, the largest quanta of every sign.
+        let packed = ReplyFormat { packed: true, decimals: Some(ReplyFormat::MAX_DECIMALS), ..ReplyFormat::FULL };
+        let alternating: [Frame; ROLLOUT_FRAMES] =
+            core::array::from_fn(|k| core::array::from_fn(|f| if (k + f) % 2 == 0 { 1e3 } else { -1e3 }));
+        let result =
+            Ok(Response::Prediction { frames: &alternating, intention: Intention::NonCollaborative, format: packed });
+        let len = write_reply(&result, &mut buf).unwrap();
+        assert!(len < REPLY_CAPACITY / 2, "{len}");
         // With decimals, no number is longer either.
         for decimals in 0..=ReplyFormat::MAX_DECIMALS {
             let format = ReplyFormat { decimals: Some(decimals), ..ReplyFormat::FULL };
@@ -287,15 +316,18 @@ mod tests {
         use crate::error::WindowError;
         use crate::stream::StreamError;
         let frames = [[-1.0000001e-6f32; FEATURES]; ROLLOUT_FRAMES];
-        let compact = ReplyFormat { decimals: Some(3), joints: 64, horizons: 0b1_0001, millimetres: true };
+        let compact =
+            ReplyFormat { decimals: Some(3), joints: 64, horizons: 0b1_0001, millimetres: true, packed: false };
         let implausible = WindowError::Implausible { frame: usize::MAX, feature: usize::MAX, value: f32::MAX };
-        let results: [Result<Response<'_>, ProtocolError>; 9] = [
+        let packed = ReplyFormat { packed: true, ..ReplyFormat::FULL };
+        let results: [Result<Response<'_>, ProtocolError>; 10] = [
             Ok(Response::Prediction {
                 frames: &frames,
                 intention: Intention::Collaborative,
                 format: ReplyFormat::FULL,
             }),
             Ok(Response::Prediction { frames: &frames[..10], intention: Intention::Collaborative, format: compact }),
+            Ok(Response::Prediction { frames: &frames, intention: Intention::Collaborative, format: packed }),
             Ok(Response::Frame(Pushed { have: usize::MAX, observed: 511, inserted: 0 })),
             Ok(Response::Classification(Classification {
                 intention: Intention::NonCollaborative,
@@ -317,8 +349,12 @@ mod tests {
             }
         }
         let mut out = String::new();
-        assert_eq!(write_reply_to(&results[5], &mut [0u8; 50], &mut out), Err(fmt::Error));
+        assert_eq!(write_reply_to(&results[6], &mut [0u8; 50], &mut out), Err(fmt::Error));
         assert_eq!(out, "", "a reply that does not fit its buffer is not written at all");
+    }
+
+    fn mm_full() -> ReplyFormat {
+        ReplyFormat { millimetres: true, ..ReplyFormat::FULL }
     }
 
     #[test]
@@ -369,6 +405,22 @@ mod tests {
             prediction(ReplyFormat { decimals: Some(1), horizons: 0b10, ..mm }),
             "{\"prediction\":[[-0.0,-0.4,-0.9,-1.4,-1.8,-2.2]],\"intention\":0}\n"
         );
+        // Packed: whole millimetres by default, the differences from the frame before (the
+        // right wrist: 500, 600, 700 mm, then 500, 500, 500: 0, -100, -200); 2e8 m and infinity
+        // are beyond the encoding's range, -1.3 m with 1 decimal in mm is -13000.
+        let packed = ReplyFormat { packed: true, joints: 1 << 6, horizons: 0b101, ..full };
+        let reply = prediction(packed);
+        assert_eq!(reply, "{\"packed\":\"6AewCfgKAMcBjwM=\",\"intention\":0}\n");
+        let body = reply.split('"').nth(3).unwrap();
+        let mut q = [0; 6];
+        assert_eq!(super::super::packed::decode(body.as_bytes(), 3, &mut q), Ok(6));
+        assert_eq!(q, [500, 600, 700, 500, 500, 500]);
+        let nose = prediction(ReplyFormat { packed: true, joints: 1, horizons: 0b101, decimals: Some(1), ..mm_full() });
+        let mut q = [0; 6];
+        let body = nose.split('"').nth(3).unwrap();
+        assert_eq!(super::super::packed::decode(body.as_bytes(), 3, &mut q), Ok(6));
+        use super::super::packed::NOT_FINITE;
+        assert_eq!(q, [-13000, -12000, -11000, NOT_FINITE, NOT_FINITE, 5000]);
         let far = [[1e5f32; FEATURES]];
         let far = text(&Ok(Response::Prediction {
             frames: &far,

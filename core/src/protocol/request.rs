@@ -69,6 +69,7 @@ struct Message<'a> {
     frames: Option<u64>,
     decimals: Option<u64>,
     unit: Option<&'a str>,
+    encoding: Option<&'a str>,
     select: Option<u64>,
     horizons: Option<Horizons>,
     unknown: bool,
@@ -94,6 +95,7 @@ impl Message<'_> {
             ("frames", self.frames.is_some()),
             ("decimals", self.decimals.is_some()),
             ("unit", self.unit.is_some()),
+            ("encoding", self.encoding.is_some()),
             ("select", self.select.is_some()),
             ("horizons", self.horizons.is_some()),
         ];
@@ -121,7 +123,12 @@ impl Message<'_> {
                     Some(25) => true,
                     Some(_) => return Err(ProtocolError::BadValue { field: "frames", expected: "10 or 25" }),
                 };
-                let format = reply_format(self.decimals, self.unit, self.select, self.horizons, rollout)?;
+                let mut format = reply_format(self.decimals, self.unit, self.select, self.horizons, rollout)?;
+                format.packed = match self.encoding {
+                    None | Some("text") => false,
+                    Some("packed") => true,
+                    Some(_) => return Err(ProtocolError::BadValue { field: "encoding", expected: "text or packed" }),
+                };
                 Ok(Request::Query(Query::Predict { intention, rollout, format }))
             }
             "classify" | "reset" => {
@@ -173,7 +180,7 @@ fn reply_format(
         Some("mm") => true,
         Some(_) => return Err(ProtocolError::BadValue { field: "unit", expected: "m or mm" }),
     };
-    Ok(ReplyFormat { decimals, millimetres, joints, horizons })
+    Ok(ReplyFormat { decimals, millimetres, joints, horizons, packed: false })
 }
 
 /// The first present field of `fields` as [`ProtocolError::UnexpectedField`].
@@ -294,6 +301,7 @@ impl<'de> Deserialize<'de> for Message<'de> {
                         "frames" => put(&mut m.frames, map.next_value()?, "frames", &mut m.duplicate),
                         "decimals" => put(&mut m.decimals, map.next_value()?, "decimals", &mut m.duplicate),
                         "unit" => put(&mut m.unit, map.next_value()?, "unit", &mut m.duplicate),
+                        "encoding" => put(&mut m.encoding, map.next_value()?, "encoding", &mut m.duplicate),
                         "select" => put(&mut m.select, map.next_value()?, "select", &mut m.duplicate),
                         "horizons" => put(&mut m.horizons, map.next_value()?, "horizons", &mut m.duplicate),
                         _ => {
@@ -440,6 +448,12 @@ mod tests {
         assert_eq!(format(r#"{"cmd":"predict","select":511}"#), all);
         assert_eq!(format(r#"{"cmd":"predict","unit":"m"}"#), all);
         assert_eq!(format(r#"{"cmd":"predict","unit":"mm"}"#), ReplyFormat { millimetres: true, ..all });
+        assert_eq!(format(r#"{"cmd":"predict","encoding":"text"}"#), all);
+        assert_eq!(format(r#"{"cmd":"predict","encoding":"packed"}"#), ReplyFormat { packed: true, ..all });
+        assert_eq!(
+            format(r#"{"encoding":"packed","cmd":"predict","unit":"mm","decimals":1}"#),
+            ReplyFormat { packed: true, millimetres: true, decimals: Some(1), ..all }
+        );
         let every5 = (1 << 4) | (1 << 9) | (1 << 14) | (1 << 19) | (1 << 24);
         assert_eq!(
             format(r#"{"horizons":[5,10,15,20,25],"select":1,"frames":25,"cmd":"predict","decimals":6}"#),
@@ -477,6 +491,12 @@ mod tests {
             (r#"{"cmd":"predict","unit":"cm"}"#, bad("unit", "m or mm")),
             (r#"{"cmd":"reset","unit":"mm"}"#, ProtocolError::UnexpectedField { field: "unit" }),
             (r#"{"cmd":"reset","select":64}"#, ProtocolError::UnexpectedField { field: "select" }),
+            (r#"{"cmd":"predict","encoding":"binary"}"#, bad("encoding", "text or packed")),
+            (r#"{"cmd":"classify","encoding":"packed"}"#, ProtocolError::UnexpectedField { field: "encoding" }),
+            (
+                r#"{"cmd":"predict","encoding":"packed","encoding":"text"}"#,
+                ProtocolError::DuplicateField { field: "encoding" },
+            ),
             (r#"{"cmd":"predict","select":64,"select":1}"#, ProtocolError::DuplicateField { field: "select" }),
         ];
         for (line, expected) in cases {
@@ -491,6 +511,7 @@ mod tests {
             r#"{"cmd":"predict","horizons":[1.5]}"#,
             r#"{"cmd":"predict","select":[6]}"#,
             r#"{"cmd":"predict","unit":1000}"#,
+            r#"{"cmd":"predict","encoding":true}"#,
         ] {
             assert!(matches!(error(line), ProtocolError::Malformed(_)), "{line}");
         }

@@ -637,7 +637,7 @@ mod tests {
         let window = session.stream().window().unwrap();
         let expected =
             models.predictor.rollout(&window, Intention::Collaborative, None, &mut RolloutScratch::new()).unwrap();
-        let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1, millimetres: true };
+        let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1, millimetres: true, packed: false };
         let request =
             Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true, format });
         assert_eq!(

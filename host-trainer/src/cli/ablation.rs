@@ -37,7 +37,7 @@ pub struct Args {
     /// Output folder: ablation.json, ablation.md, loss plot, and runs/ (one report and weight
     /// file per row and seed).
     #[arg(long, default_value = "ablation")]
-    out: PathBuf,
+    out_dir: PathBuf,
     /// Frames between evaluation windows (1: every window of the test fold; more for screening).
     #[arg(long, default_value_t = 1)]
     eval_stride: usize,
@@ -65,7 +65,7 @@ const PER_RUN_FLAGS: [&str; 4] = ["--seeds", "--jobs", "--only", "--print-comman
 
 /// Runs (or prints, or merges) the study, then writes the tables and the loss plot.
 pub fn run(args: &Args) -> CliResult {
-    let Args { data, recipe, pretrained, out, eval_stride, seeds, jobs, only, print_commands, merge } = args;
+    let Args { data, recipe, pretrained, out_dir: out, eval_stride, seeds, jobs, only, print_commands, merge } = args;
     let fold = data.test_fold.ok_or("ablation needs --test-fold")?;
     let seeds = seeds.clone().unwrap_or_else(|| vec![recipe.seed]);
     let mut rows = ablation::rows(pretrained.is_some(), recipe.hand);

@@ -43,7 +43,7 @@ pub struct DataArgs {
 pub struct EvalArgs {
     /// Predictor weight file (without it, only the baselines and the classifier are evaluated).
     #[arg(long)]
-    pub weights: Option<PathBuf>,
+    pub predictor: Option<PathBuf>,
     /// Classifier weight file: intention accuracy / macro-F1, and the rollout with its labels.
     #[arg(long)]
     pub classifier: Option<PathBuf>,
@@ -106,9 +106,9 @@ pub enum Format {
 /// paper` or `simlpe`), every other flag overrides its own setting.
 #[derive(Args, Clone, Debug)]
 pub struct RecipeArgs {
-    /// Train the intention classifier (L_re + L_v + cross-entropy).
-    #[arg(long)]
-    pub classifier: bool,
+    /// The model to train: a `predictor`, or the intention `classifier` (L_re + L_v + cross-entropy).
+    #[arg(long, value_enum, default_value_t = ModelArg::Predictor)]
+    pub model: ModelArg,
     /// Frames one forward pass is trained to predict: 10 (the paper; 25 by a 3-step rollout) or 25
     /// (one-shot: a 25-frame prediction is one forward pass). Predictors only; default: the
     /// recipe's (25 for `intentmotion`, 10 for `paper` and `simlpe`), or the horizon of the
@@ -144,9 +144,10 @@ pub struct RecipeArgs {
     /// Hand joint of L_rer / L_vr / L_c (9-joint order; the authors' code uses 5).
     #[arg(long, default_value_t = intentmotion_core::RIGHT_WRIST, value_parser = parse_joint)]
     pub hand: usize,
-    /// End effector frame for L_c: `target` (last target frame, the paper) or `input` (last observed).
+    /// The frame whose end effector L_c measures the hand against: `target` (the last predicted
+    /// frame's, the paper) or `input` (the last observed frame's).
     #[arg(long, value_enum, default_value_t = EeFrame::Target)]
-    pub end_effector: EeFrame,
+    pub lc_end_effector: EeFrame,
     /// Classifier cross-entropy class weights.
     #[arg(long, value_enum, default_value_t = ClassWeights::None)]
     pub class_weights: ClassWeights,
@@ -357,7 +358,16 @@ pub enum FrameArg {
     EndEffectorBody,
 }
 
-/// `--end-effector`.
+/// `train --model`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModelArg {
+    /// A motion predictor.
+    Predictor,
+    /// The intention classifier.
+    Classifier,
+}
+
+/// `--lc-end-effector`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum EeFrame {
     Target,
@@ -449,12 +459,17 @@ pub fn parse_horizon(s: &str) -> Result<Horizon, String> {
 }
 
 impl RecipeArgs {
+    /// `--model classifier`.
+    pub fn is_classifier(&self) -> bool {
+        self.model == ModelArg::Classifier
+    }
+
     /// Flags that contradict each other, refused before anything is read or trained.
     ///
     /// # Errors
     /// A classifier with `--horizon 25`, `--losses none` with another term, or `--reach-gate` without L_c.
     pub fn check(&self) -> Result<(), String> {
-        if self.classifier && self.horizon == Some(Horizon::OneShot) {
+        if self.is_classifier() && self.horizon == Some(Horizon::OneShot) {
             return Err("--horizon 25 trains a one-shot predictor; the classifier predicts 10 frames per forward \
                         pass (its head pools DCT rows 0..10): leave out --horizon or --classifier"
                 .into());
@@ -471,7 +486,7 @@ impl RecipeArgs {
     /// The library's training configuration of these arguments (horizon: `--horizon`, else the
     /// recipe's; see [`RecipeArgs::predictor_horizon`] for fine-tuning).
     pub fn config(&self) -> TrainConfig {
-        let mut losses = if self.classifier { LossConfig::SIMLPE } else { self.recipe.losses() };
+        let mut losses = if self.is_classifier() { LossConfig::SIMLPE } else { self.recipe.losses() };
         if let Some(terms) = &self.losses {
             losses = LossConfig {
                 re: terms.contains(&LossTerm::Re),
@@ -489,12 +504,12 @@ impl RecipeArgs {
             batch: self.batch,
             lr_max: self.lr,
             lr_min: self.lr_min,
-            warmup: self.warmup.unwrap_or(self.recipe.warmup(self.iters, self.classifier)),
+            warmup: self.warmup.unwrap_or(self.recipe.warmup(self.iters, self.is_classifier())),
             weight_decay: self.weight_decay,
             seed: self.seed,
-            reverse_p: self.reverse.unwrap_or(self.recipe.reverse(self.classifier)),
+            reverse_p: self.reverse.unwrap_or(self.recipe.reverse(self.is_classifier())),
             losses,
-            end_effector: match self.end_effector {
+            end_effector: match self.lc_end_effector {
                 EeFrame::Target => EndEffectorFrame::LastTarget,
                 EeFrame::Input => EndEffectorFrame::LastInput,
             },
@@ -516,7 +531,7 @@ impl RecipeArgs {
                 Some(FrameArg::EndEffectorBody) => InputFrame::EndEffectorBody,
             },
             threads: self.threads,
-            horizon: self.horizon.unwrap_or(self.recipe.horizon(self.classifier)),
+            horizon: self.horizon.unwrap_or(self.recipe.horizon(self.is_classifier())),
             blocks: self.blocks.unwrap_or(self.recipe.blocks()),
             augment: Augment { yaw_deg: self.augment_yaw, shift_m: self.augment_shift },
         }
@@ -539,7 +554,7 @@ impl RecipeArgs {
             )),
             (Some(asked), _) => Ok(asked),
             (None, Some(w)) => Ok(w.horizon),
-            (None, None) => Ok(self.recipe.horizon(self.classifier)),
+            (None, None) => Ok(self.recipe.horizon(self.is_classifier())),
         }
     }
 
@@ -547,15 +562,18 @@ impl RecipeArgs {
     /// the horizon settled) on the trials `data` describes: what `eval` prints about the model.
     pub fn note(&self, cfg: &TrainConfig, data: &str) -> String {
         let recipe = self.recipe.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
-        let what = if self.classifier {
-            format!("--classifier --recipe {recipe}")
+        let what = if self.is_classifier() {
+            format!("--model classifier --recipe {recipe}")
         } else {
             format!("--recipe {recipe}, embedding {}", if self.conditioned() { "on" } else { "off" })
         };
         let init = self.init.as_deref().map_or("none".to_string(), |p| p.display().to_string());
-        let offset =
-            if self.classifier { format!("; intention offset {}", self.intention_offset()) } else { String::new() };
-        note(&format!("train {what}: {}{offset}; init {init}; data {data}", cfg.summary(self.classifier)))
+        let offset = if self.is_classifier() {
+            format!("; intention offset {}", self.intention_offset())
+        } else {
+            String::new()
+        };
+        note(&format!("train {what}: {}{offset}; init {init}; data {data}", cfg.summary(self.is_classifier())))
     }
 
     /// The classifier's decision offset: `--intention-offset`, else the recipe's.
@@ -606,31 +624,34 @@ mod tests {
         assert_eq!(recipe(&["--warmup", "7"]).config().warmup, 7);
         assert_eq!(recipe(&["--recipe", "paper", "--warmup", "250"]).config().warmup, 250);
         // the classifier keeps the paper's schedule unless asked
-        assert_eq!(recipe(&["--classifier"]).config().warmup, 0);
-        assert_eq!(recipe(&["--classifier", "--warmup", "100"]).config().warmup, 100);
+        assert_eq!(recipe(&["--model", "classifier"]).config().warmup, 0);
+        assert_eq!(recipe(&["--model", "classifier", "--warmup", "100"]).config().warmup, 100);
         // windows are reversed as in the paper, but for the default recipe's classifier; the
         // decision offset is the default recipe's alone; each flag overrides it
-        assert_eq!((recipe(&[]).config().reverse_p, recipe(&["--classifier"]).config().reverse_p), (0.5, 0.0));
-        for paper in [recipe(&["--classifier", "--recipe", "paper"]), recipe(&["--classifier", "--recipe", "simlpe"])] {
+        assert_eq!((recipe(&[]).config().reverse_p, recipe(&["--model", "classifier"]).config().reverse_p), (0.5, 0.0));
+        for paper in [
+            recipe(&["--model", "classifier", "--recipe", "paper"]),
+            recipe(&["--model", "classifier", "--recipe", "simlpe"]),
+        ] {
             assert_eq!((paper.config().reverse_p, paper.intention_offset()), (0.5, 0.0));
         }
-        assert_eq!(recipe(&["--classifier"]).intention_offset(), 0.5);
-        let asked = recipe(&["--classifier", "--reverse", "0.25", "--intention-offset", "1"]);
+        assert_eq!(recipe(&["--model", "classifier"]).intention_offset(), 0.5);
+        let asked = recipe(&["--model", "classifier", "--reverse", "0.25", "--intention-offset", "1"]);
         assert_eq!((asked.config().reverse_p, asked.intention_offset()), (0.25, 1.0));
         // the default recipe's models see their windows from the end effector turned to the person, the paper's in the world frame
-        assert_eq!(recipe(&["--classifier"]).config().input, InputFrame::EndEffectorBody);
-        assert_eq!(recipe(&["--classifier", "--recipe", "paper"]).config().input, InputFrame::World);
+        assert_eq!(recipe(&["--model", "classifier"]).config().input, InputFrame::EndEffectorBody);
+        assert_eq!(recipe(&["--model", "classifier", "--recipe", "paper"]).config().input, InputFrame::World);
         assert_eq!(recipe(&[]).config().input, InputFrame::EndEffectorBody);
         assert_eq!(recipe(&["--recipe", "paper"]).config().input, InputFrame::World);
         assert_eq!(recipe(&["--input-frame", "body"]).config().input, InputFrame::Body);
-        let world = recipe(&["--classifier", "--input-frame", "world"]);
+        let world = recipe(&["--model", "classifier", "--input-frame", "world"]);
         assert_eq!(world.config().input, InputFrame::World);
         assert_eq!(recipe(&["--input-frame", "end-effector"]).config().input, InputFrame::EndEffector);
-        let path = recipe(&["--classifier", "--input-frame", "gripper-path"]);
+        let path = recipe(&["--model", "classifier", "--input-frame", "gripper-path"]);
         assert_eq!(path.config().input, InputFrame::GripperPath);
         // Contradicting flags are refused; the same flags apart are not.
         for bad in [
-            &["--classifier", "--horizon", "25"][..],
+            &["--model", "classifier", "--horizon", "25"][..],
             &["--losses", "none,re"],
             &["--reach-gate", "0.4"],
             &["--losses", "re,v", "--reach-gate", "0.4"],
@@ -639,16 +660,19 @@ mod tests {
         }
         for good in [
             &["--horizon", "25"][..],
-            &["--classifier", "--losses", "none"],
+            &["--model", "classifier", "--losses", "none"],
             &["--recipe", "paper", "--reach-gate", "0.4"],
         ] {
             assert_eq!(recipe(good).check(), Ok(()), "{good:?}");
         }
         // the cross-entropy's target is the label unless asked; `--losses none` leaves the classifier its
         // cross-entropy alone
-        assert_eq!(recipe(&["--classifier"]).config().class_target, ClassTarget::Mode);
-        assert_eq!(recipe(&["--classifier", "--class-target", "share"]).config().class_target, ClassTarget::Share);
-        let alone = recipe(&["--classifier", "--losses", "none"]).config().losses;
+        assert_eq!(recipe(&["--model", "classifier"]).config().class_target, ClassTarget::Mode);
+        assert_eq!(
+            recipe(&["--model", "classifier", "--class-target", "share"]).config().class_target,
+            ClassTarget::Share
+        );
+        let alone = recipe(&["--model", "classifier", "--losses", "none"]).config().losses;
         assert!(!(alone.re || alone.v || alone.rer || alone.vr || alone.c), "{alone}");
     }
 
@@ -662,12 +686,15 @@ mod tests {
             (cfg.horizon, cfg.blocks)
         };
         assert_eq!(shape(&[]), (Horizon::OneShot, 12));
-        assert_eq!(shape(&["--classifier"]), (Horizon::Rollout, 12));
+        assert_eq!(shape(&["--model", "classifier"]), (Horizon::Rollout, 12));
         assert_eq!(recipe(&[]).predictor_horizon(None), Ok(Horizon::OneShot));
-        assert_eq!(recipe(&["--classifier"]).check(), Ok(()));
+        assert_eq!(recipe(&["--model", "classifier"]).check(), Ok(()));
         for paper in ["paper", "simlpe"] {
             assert_eq!(shape(&["--recipe", paper]), (Horizon::Rollout, intentmotion_core::BLOCKS), "{paper}");
-            assert_eq!(shape(&["--recipe", paper, "--classifier"]), (Horizon::Rollout, intentmotion_core::BLOCKS));
+            assert_eq!(
+                shape(&["--recipe", paper, "--model", "classifier"]),
+                (Horizon::Rollout, intentmotion_core::BLOCKS)
+            );
         }
         assert_eq!(shape(&["--horizon", "10", "--blocks", "48"]), (Horizon::Rollout, 48));
         assert_eq!(shape(&["--recipe", "paper", "--horizon", "25", "--blocks", "6"]), (Horizon::OneShot, 6));
@@ -689,10 +716,10 @@ mod tests {
         assert!(paper.note(&paper.config(), "d").contains("--recipe paper, embedding on: losses re+v+rer+vr+c"));
         let simlpe = recipe(&["--recipe", "simlpe", "--losses", "re"]);
         assert!(simlpe.note(&simlpe.config(), "d").contains("--recipe simlpe, embedding off: losses re, hand 6"));
-        let classifier = recipe(&["--classifier", "--class-weights", "balanced"]);
+        let classifier = recipe(&["--model", "classifier", "--class-weights", "balanced"]);
         let note = classifier.note(&classifier.config(), "d");
         assert!(note.contains(
-            "train --classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced, \
+            "train --model classifier --recipe intentmotion: losses re+v, hand 6 + cross-entropy (class weights Balanced, \
              target Mode); input end-effector"
         ));
         assert!(note.contains("reverse 0, seed 888"), "{note}");

@@ -5,6 +5,7 @@ use intentmotion_trainer::data::{SyntheticConfig, WindowSpec, generate, windows}
 use intentmotion_trainer::train::{BatchOrder, Net, TrainConfig, classifier_model, predictor_model, train};
 
 use super::CliResult;
+use super::args::ModelArg;
 
 /// The arguments of `bench-train`.
 #[derive(clap::Args)]
@@ -15,9 +16,9 @@ pub struct Args {
     /// Windows per batch.
     #[arg(long, default_value_t = 256)]
     batch: usize,
-    /// Time the classifier instead of the predictor.
-    #[arg(long)]
-    classifier: bool,
+    /// The model to time: `predictor` or `classifier`.
+    #[arg(long, value_enum, default_value_t = ModelArg::Predictor)]
+    model: ModelArg,
     /// Threads (shards of each batch).
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -25,7 +26,8 @@ pub struct Args {
 
 /// Times the iterations on the default synthetic data and prints the rate.
 pub fn run(args: &Args) -> CliResult {
-    let &Args { iters, batch, classifier, threads } = args;
+    let &Args { iters, batch, model, threads } = args;
+    let classifier = model == ModelArg::Classifier;
     let data = generate(SyntheticConfig::default());
     let windows = windows(&data.trials, WindowSpec::TRAIN);
     let net = if classifier {

@@ -15,7 +15,7 @@ use super::output::join;
 pub struct Args {
     /// Classifier weight file.
     #[arg(long)]
-    weights: PathBuf,
+    classifier: PathBuf,
     /// Window CSV: 50 rows × 27 values, oldest first, or × 30 with the end effector in each frame
     /// (needed by a classifier of the gripper's path, its note says "input gripper-path").
     #[arg(long)]
@@ -25,23 +25,24 @@ pub struct Args {
     /// (then it is their last row's, and this flag is refused).
     #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point)]
     end_effector: Option<[f32; 3]>,
-    /// Also roll out 3 steps with this predictor, labelling each step; prints the step labels and their mode.
+    /// Also roll out 3 steps with this predictor weight file, labelling each step; prints the step
+    /// labels and their mode.
     #[arg(long)]
-    rollout: Option<PathBuf>,
+    predictor: Option<PathBuf>,
 }
 
-/// Prints `logits,l0,l1` and `class,k`; with `--rollout`, `step_classes,…` and `mode_of_3,k`.
+/// Prints `logits,l0,l1` and `class,k`; with `--predictor`, `step_classes,…` and `mode_of_3,k`.
 pub fn run(args: &Args) -> CliResult {
-    let classifier = load_classifier(&args.weights)?;
+    let classifier = load_classifier(&args.classifier)?;
     let csv = load_window(&args.window)?;
     let (window, ee) = (&csv.window, end_effector_of(&csv, args.end_effector)?);
     let class = classifier
         .classify(window, ee, &mut Box::new(Scratch::new()))
-        .map_err(|e| end_effector_error(&args.weights, e))?;
+        .map_err(|e| end_effector_error(&args.classifier, e))?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "logits,{}", join(&class.logits))?;
     writeln!(out, "class,{}", class.intention.label())?;
-    if let Some(path) = &args.rollout {
+    if let Some(path) = &args.predictor {
         let predictor = load_predictor(path)?;
         predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(path, e))?;
         let labelled = classifier.rollout_with(&predictor, window, ee, &mut Box::new(RolloutScratch::new()))?;

@@ -20,7 +20,7 @@ use super::output::{model_info, note, predictor_kind, write_file};
 pub struct Args {
     /// Output folder (weights, report, plots).
     #[arg(long, default_value = "intentmotion-demo")]
-    out: PathBuf,
+    out_dir: PathBuf,
     /// Training iterations of each model.
     #[arg(long, default_value_t = 600)]
     iters: usize,
@@ -38,12 +38,12 @@ pub struct Args {
     quiet: bool,
 }
 
-/// Trains both models on folds 0–8, evaluates them on fold 9, writes everything into `--out`
+/// Trains both models on folds 0–8, evaluates them on fold 9, writes everything into `--out-dir`
 /// and predicts from the exported predictor file.
 pub fn run(args: &Args) -> CliResult {
     const TEST_FOLD: usize = 9;
     let started = std::time::Instant::now();
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out_dir).map_err(|e| format!("cannot create {}: {e}", args.out_dir.display()))?;
     let data = generate(SyntheticConfig { trials: args.trials, ..SyntheticConfig::default() });
     let (train, test) = data.split(TEST_FOLD)?;
     eprintln!(
@@ -57,7 +57,7 @@ pub fn run(args: &Args) -> CliResult {
     eprintln!("training the intention classifier");
     let classifier_cfg = TrainConfig { losses: LossConfig::SIMLPE, ..cfg };
     let classifier = train_classifier(&train.trials, 1, None, &classifier_cfg, BatchOrder::Seeded, args.quiet)?;
-    let (p_path, c_path) = (args.out.join("predictor.imw"), args.out.join("classifier.imw"));
+    let (p_path, c_path) = (args.out_dir.join("predictor.imw"), args.out_dir.join("classifier.imw"));
     let trials = train.trials.len();
     let data = format!("data {trials} synthetic trials, folds 0-8");
     let p_note = note(&format!("demo predictor: {}; {data}", cfg.summary(false)));
@@ -65,7 +65,7 @@ pub fn run(args: &Args) -> CliResult {
     write_file(&p_path, &predictor.weights.to_weight_file_with_note(&p_note))?;
     write_file(&c_path, &classifier.weights.to_weight_file_with_note(&c_note))?;
     plot::losses(
-        &args.out.join("loss.png"),
+        &args.out_dir.join("loss.png"),
         &[("predictor".to_string(), &predictor.history), ("classifier".to_string(), &classifier.history)],
     )?;
     let models = Models { predictor: Some(&predictor.weights), classifier: Some(&classifier.weights) };
@@ -79,7 +79,7 @@ pub fn run(args: &Args) -> CliResult {
         test_fold: Some(TEST_FOLD),
         hand: intentmotion_core::RIGHT_WRIST,
     };
-    let table = write_evaluation(&args.out, &test.trials, models, &ctx)?;
+    let table = write_evaluation(&args.out_dir, &test.trials, models, &ctx)?;
     // Predict from the exported file, as a user of the weights would.
     let exported = load_predictor(&p_path)?;
     let first = test.trials.first().ok_or("no test trial")?;
@@ -102,7 +102,7 @@ pub fn run(args: &Args) -> CliResult {
         predictor.history.tail_mean(20),
         classifier.history.head_mean(20),
         classifier.history.tail_mean(20),
-        args.out.display(),
+        args.out_dir.display(),
         started.elapsed().as_secs_f64()
     );
     Ok(())

@@ -17,7 +17,7 @@ pub struct Args {
     data: DataArgs,
     /// Predictor weight file.
     #[arg(long)]
-    weights: PathBuf,
+    predictor: PathBuf,
     /// Joint drop-out probabilities to evaluate (each joint in each frame, independently).
     #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.05, 0.1, 0.2])]
     joint_rates: Vec<f64>,
@@ -29,7 +29,7 @@ pub struct Args {
     gap_every: f64,
     /// Seed of the random losses.
     #[arg(long, default_value_t = 7)]
-    seed: u64,
+    loss_seed: u64,
     /// Hand joint of the right-hand metric.
     #[arg(long, default_value_t = intentmotion_core::RIGHT_WRIST, value_parser = parse_joint)]
     hand: usize,
@@ -40,15 +40,15 @@ pub struct Args {
 
 /// Evaluates each joint rate, then each gap length; prints the table and writes the JSON asked for.
 pub fn run(args: &Args) -> CliResult {
-    let Args { data, weights, joint_rates, gaps, gap_every, seed, hand, json } = args;
+    let Args { data, predictor, joint_rates, gaps, gap_every, loss_seed: seed, hand, json } = args;
     let (trials, line) = evaluation_trials(data)?;
     eprintln!("{line}");
-    let predictor = load_predictor(weights)?;
+    let weights = load_predictor(predictor)?;
     let joint = joint_rates.iter().map(|&joint_rate| Dropout { joint_rate, ..Dropout::NONE });
     let frame = gaps.iter().map(|&gap_frames| Dropout { gap_frames, gap_rate: 1.0 / gap_every, ..Dropout::NONE });
     let reports = joint
         .chain(frame)
-        .map(|d| evaluate_dropout(&trials, &predictor, d, *seed, *hand))
+        .map(|d| evaluate_dropout(&trials, &weights, d, *seed, *hand))
         .collect::<Result<Vec<_>, _>>()?;
     println!("{}", dropout::markdown(&reports));
     if let Some(path) = json {

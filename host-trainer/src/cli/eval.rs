@@ -44,7 +44,7 @@ pub fn run(args: &Args) -> CliResult {
     eprintln!("{line}");
     // [predictor, classifier]: each file's note, read once, printed here and put in the report
     let mut notes = [String::new(), String::new()];
-    for (path, note) in [&eval.weights, &eval.classifier].into_iter().zip(&mut notes) {
+    for (path, note) in [&eval.predictor, &eval.classifier].into_iter().zip(&mut notes) {
         let Some(path) = path else { continue };
         *note = read_note(path)?;
         let shown =
@@ -53,11 +53,11 @@ pub fn run(args: &Args) -> CliResult {
     }
     if eval.int8 {
         // f32 files quantized as `build.rs` does, int8 files (`export --int8`) as they are
-        let predictor = eval.weights.as_deref().map(load_predictor_int8).transpose()?;
+        let predictor = eval.predictor.as_deref().map(load_predictor_int8).transpose()?;
         let classifier = eval.classifier.as_deref().map(load_classifier_int8).transpose()?;
         report(args, &trials, line, &notes, predictor.as_deref(), classifier.as_deref())
     } else {
-        let predictor = eval.weights.as_deref().map(load_predictor).transpose()?;
+        let predictor = eval.predictor.as_deref().map(load_predictor).transpose()?;
         let classifier = eval.classifier.as_deref().map(load_classifier).transpose()?;
         report(args, &trials, line, &notes, predictor.as_deref(), classifier.as_deref())
     }
@@ -188,7 +188,7 @@ fn report<E: Element>(
         Storage::Int8 => "int8",
     };
     let mut info = serde_json::Map::new();
-    if let (Some(path), Some(p)) = (&eval.weights, predictor) {
+    if let (Some(path), Some(p)) = (&eval.predictor, predictor) {
         let frames = p.horizon.frames();
         info.insert(
             "predictor".into(),

@@ -12,8 +12,7 @@ use super::output::write_file;
 #[derive(clap::Args)]
 pub struct Args {
     /// The weight file to read (predictor or classifier).
-    #[arg(long)]
-    weights: PathBuf,
+    input: PathBuf,
     /// The weight file to write.
     #[arg(short, long)]
     output: PathBuf,
@@ -29,7 +28,7 @@ pub struct Args {
 /// Reads the weight file (either kind) and writes it with f32 or int8 storage, in the current
 /// format version, with its note (or `--note`).
 pub fn run(args: &Args) -> CliResult {
-    let (weights, output, int8) = (&args.weights, &args.output, args.int8);
+    let (weights, output, int8) = (&args.input, &args.output, args.int8);
     let bytes = std::fs::read(weights).map_err(|e| format!("{}: {e}", weights.display()))?;
     let header = format::read_header(&bytes).map_err(|e| format!("{}: {e}", weights.display()))?;
     let note = match &args.note {

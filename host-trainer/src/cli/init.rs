@@ -13,8 +13,8 @@ use super::output::{note, write_file};
 #[derive(clap::Args)]
 pub struct Args {
     /// Which model.
-    #[arg(long, value_enum)]
-    kind: InitKind,
+    #[arg(long, value_enum, default_value_t = InitKind::Predictor)]
+    model: InitKind,
     /// RNG seed.
     #[arg(long, default_value_t = 888)]
     seed: u64,
@@ -23,7 +23,7 @@ pub struct Args {
     output: PathBuf,
 }
 
-/// `--kind`.
+/// `--model`.
 #[derive(Clone, Copy, ValueEnum)]
 enum InitKind {
     /// IntentMotion predictor with intention embedding.
@@ -34,11 +34,11 @@ enum InitKind {
     Classifier,
 }
 
-/// Writes the seeded model of `--kind`.
+/// Writes the seeded model of `--model`.
 pub fn run(args: &Args) -> CliResult {
-    let kind = args.kind.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
-    let note = note(&format!("init --kind {kind} --seed {} (untrained)", args.seed));
-    let bytes = match args.kind {
+    let kind = args.model.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
+    let note = note(&format!("init --model {kind} --seed {} (untrained)", args.seed));
+    let bytes = match args.model {
         InitKind::Predictor => init::predictor(args.seed, true, BLOCKS).to_weight_file_with_note(&note),
         InitKind::PredictorNoIntention => init::predictor(args.seed, false, BLOCKS).to_weight_file_with_note(&note),
         InitKind::Classifier => init::classifier(args.seed, BLOCKS).to_weight_file_with_note(&note),

@@ -18,7 +18,7 @@ use super::output::join;
 pub struct Args {
     /// Predictor weight file.
     #[arg(long)]
-    weights: PathBuf,
+    predictor: PathBuf,
     /// Window CSV: 50 rows × 27 values, oldest first, or × 30 with the end effector in each frame
     /// (needed by a classifier of the gripper's path, its note says "input gripper-path").
     #[arg(long)]
@@ -35,8 +35,9 @@ pub struct Args {
     /// window's rows carry it (then it is their last row's, and this flag is refused).
     #[arg(long, value_name = "X,Y,Z", value_parser = super::args::parse_point)]
     end_effector: Option<[f32; 3]>,
-    /// 10 (one forward) or 25 (one forward of a one-shot predictor, else a 3-step autoregressive rollout).
-    #[arg(long, default_value_t = 10, value_parser = parse_frames)]
+    /// 25 (one forward of a one-shot predictor, else a 3-step autoregressive rollout) or 10 (one
+    /// forward of a 10-frame predictor, the first 10 frames of a one-shot one).
+    #[arg(long, default_value_t = 25, value_parser = parse_frames)]
     frames: usize,
 }
 
@@ -69,7 +70,7 @@ enum IntentionSource {
 impl IntentionSource {
     /// The source `args` give a predictor with (`conditioned`) or without an intention embedding.
     fn of(args: &Args, conditioned: bool) -> Result<Self, Box<dyn std::error::Error>> {
-        let weights = args.weights.display();
+        let weights = args.predictor.display();
         match (conditioned, args.intention, &args.classifier) {
             (true, Some(intention), _) => Ok(Self::Given(intention)),
             (true, None, Some(path)) => Ok(Self::Classifier(load_classifier(path)?)),
@@ -91,14 +92,14 @@ impl IntentionSource {
 /// Prints the predicted frames, one CSV row of 27 values each (and the classifier's choice on
 /// stderr).
 pub fn run(args: &Args) -> CliResult {
-    let predictor = load_predictor(&args.weights)?;
+    let predictor = load_predictor(&args.predictor)?;
     let source = IntentionSource::of(args, predictor.conditioned)?;
     let csv = load_window(&args.window)?;
     let (window, ee) = (&csv.window, end_effector_of(&csv, args.end_effector)?);
     let rollout = args.frames == 25;
     // A model that sees the window from the end effector needs --end-effector: checked here, where
     // the error can name its file.
-    predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(&args.weights, e))?;
+    predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(&args.predictor, e))?;
     if let (IntentionSource::Classifier(classifier), Some(path)) = (&source, &args.classifier) {
         classifier.check_end_effector(ee).map_err(|e| end_effector_error(path, e))?;
     }

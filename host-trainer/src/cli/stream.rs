@@ -6,8 +6,9 @@
 //! steps from 0, `ee` the trial's end effector in that frame, as the robot knows its own; values
 //! shortest, or with `--decimals`) at `--rate` frames per second; after every
 //! `--every`-th frame, once 50 frames are in, a pipeline command (`{"cmd":"predict","frames":F}`:
-//! the device's classifier picks the intention; with `--decimals`, `--unit`, `--joints` and
-//! `--horizons` its compact reply options `decimals`, `unit`, `select` and `horizons`). The
+//! the device's classifier picks the intention; with `--decimals`, `--unit`, `--encoding`,
+//! `--joints` and `--horizons` its compact reply options `decimals`, `unit`, `encoding`, `select`
+//! and `horizons`). The
 //! client waits for each reply before it sends the next line: a polled UART on a busy
 //! microcontroller drops the bytes that arrive while it predicts. Every prediction reply
 //! is written to stdout as `{"frame":k,"latency_us":µs,"reply":{…}}` (with `"match":bool` under
@@ -91,11 +92,11 @@ pub struct Args {
     #[arg(long, default_value_t = 921_600)]
     baud: u32,
     /// Trial CSV, generic layout (`t`, 27 joint values, `ree_x..z`, `intention`).
-    #[arg(long, required_unless_present = "synthetic", conflicts_with = "synthetic")]
+    #[arg(long, required_unless_present = "synthetic_trial", conflicts_with = "synthetic_trial")]
     csv: Option<PathBuf>,
     /// Stream trial K of the built-in synthetic handovers (`train --synthetic`'s) instead of --csv.
     #[arg(long, value_name = "K")]
-    synthetic: Option<usize>,
+    synthetic_trial: Option<usize>,
     /// Frames per second (30 is the tracker's rate); 0: each line as soon as the last reply is in.
     #[arg(long, default_value_t = 30.0)]
     rate: f64,
@@ -109,6 +110,11 @@ pub struct Args {
     /// The prediction reply's unit (`"unit":"mm"`: whole millimetres unless --decimals says otherwise).
     #[arg(long, default_value = "m", value_parser = ["m", "mm"])]
     unit: String,
+    /// The prediction reply's encoding (`"encoding":"packed"`: the numbers as one base64 string
+    /// of integer quanta, whole millimetres unless --decimals says otherwise; see
+    /// `intentmotion_core::protocol::packed`).
+    #[arg(long, default_value = "text", value_parser = ["text", "packed"])]
+    encoding: String,
     /// The joints of the prediction reply (`"select":MASK`): all, right-hand, or a mask 1..=511.
     #[arg(long, value_name = "JOINTS", default_value = "all", value_parser = parse_joints)]
     joints: u16,
@@ -283,15 +289,15 @@ impl Streamer<'_> {
     }
 }
 
-/// The trial: `--csv`, or synthetic trial `--synthetic`.
+/// The trial: `--csv`, or synthetic trial `--synthetic-trial`.
 fn trial(args: &Args) -> Result<Trial, Box<dyn std::error::Error>> {
-    match (&args.csv, args.synthetic) {
+    match (&args.csv, args.synthetic_trial) {
         (Some(path), _) => Ok(read_trial_csv(path, 0)?),
         (None, Some(k)) => {
             let cfg = SyntheticConfig { trials: k + 1, ..SyntheticConfig::default() };
             Ok(generate(cfg).trials.pop().ok_or("no synthetic trial")?)
         }
-        (None, None) => Err("give --csv or --synthetic".into()),
+        (None, None) => Err("give --csv or --synthetic-trial".into()),
     }
 }
 
@@ -326,6 +332,9 @@ fn predict_line(args: &Args) -> String {
     }
     if args.unit != "m" {
         line += &format!(",\"unit\":\"{}\"", args.unit);
+    }
+    if args.encoding != "text" {
+        line += &format!(",\"encoding\":\"{}\"", args.encoding);
     }
     line + "}"
 }

@@ -49,7 +49,7 @@ pub fn run(args: &Args) -> CliResult {
         None => None,
     };
     let order = plan.as_ref().map_or(BatchOrder::Seeded, BatchOrder::Planned);
-    let (bytes, history_data, what) = if recipe.classifier {
+    let (bytes, history_data, what) = if recipe.is_classifier() {
         let init = recipe.init.as_deref().map(load_classifier).transpose()?;
         let mut t = train_classifier(&trials, recipe.stride, init.as_deref(), &cfg, order, recipe.quiet)?;
         // The decision threshold, folded into the weights: every reader of the file (host, firmware,
