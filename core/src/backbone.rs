@@ -264,8 +264,8 @@ impl<E: Element> Backbone<E> {
 
     /// The `H` predicted frames from the `z` left in `scratch` by [`Backbone::forward`]: rows
     /// 0..H of IDCT(fc_out(z)) (turned back from `heading`, if any), plus the last frame of
-    /// `frames`. `idct_cols` and `row_sums` are [`crate::dct::IDCT_COLS`] and
-    /// [`crate::dct::IDCT_ROW_SUMS`] (H = 10) or their one-shot twins (H = 25). Its buffers
+    /// `frames`. `idct_cols` and `row_sums` are `dct::IDCT_COLS` and
+    /// `dct::IDCT_ROW_SUMS` (H = 10) or their one-shot twins (H = 25). Its buffers
     /// (2 × H × 108 bytes) live on the stack.
     pub(crate) fn motion<const H: usize>(
         &self,

@@ -4,20 +4,20 @@
 //! The two storages differ in three places only:
 //! - how a stored weight turns into the factor a product multiplies by ([`Element::widen`],
 //!   [`Element::rescale`]);
-//! - the temporal layers' product: f32 tables run the f32 kernel of [`crate::linear`], int8
-//!   tables the integer kernel of [`crate::qmatmul`] (int16 activations, exact i32 sums), chosen
+//! - the temporal layers' product: f32 tables run the f32 kernel of `linear`, int8
+//!   tables the integer kernel of `qmatmul` (int16 activations, exact i32 sums), chosen
 //!   through [`Element::as_int8_temporal`];
 //! - how their tensors are visited by a reader or writer ([`Element::visit`]).
 //!
 //! **int8 scheme.** `W[i][o] ≈ q[i][o] · scale[o]` with `|q| ≤ 127`, the scale following each
-//! output channel's largest weight (see [`crate::quantize`]). A temporal layer carries two more
+//! output channel's largest weight (see `quantize`). A temporal layer carries two more
 //! `i8` per DCT row (its "row codes", 100 B per layer):
 //! - its row 0, which multiplies the DC coefficient of absolute positions (the largest activation
 //!   by far), keeps 8 more bits: `W[0][o] ≈ (q[0][o] + fine[o] / 256) · scale[o]`;
 //! - each motion row `i ≥ 1` has a power-of-two gain `2^shift[i]` (0 ≤ shift ≤ [`MAX_ROW_SHIFT`] = 2)
 //!   applied before the per-channel quantization, so rows of small weights get finer steps:
 //!   `W[i][o] ≈ q[i][o] · scale[o] · 2^-shift[i]`. The integer kernel folds the shifts into the
-//!   weights it widens to i16, exactly (see [`crate::qmatmul`]).
+//!   weights it widens to i16, exactly (see `qmatmul`).
 //!
 //! Scales are stored as bf16 (the upper 16 bits of an f32): the quantizer picks a scale that is
 //! exactly representable, so nothing is lost, and the 2-byte scales keep the int8 predictor's
@@ -161,7 +161,7 @@ pub struct Int8Temporal<'a> {
 }
 
 /// The largest row shift (a gain of 4); a weight file with a larger one is refused. The integer
-/// kernel relies on it: `q · 2^MAX_ROW_SHIFT` must stay an i16 (see [`crate::qmatmul`]).
+/// kernel relies on it: `q · 2^MAX_ROW_SHIFT` must stay an i16 (see `qmatmul`).
 pub const MAX_ROW_SHIFT: i8 = 2;
 
 /// The f32 whose upper 16 bits are `bits` (a bf16 value, exactly).

@@ -10,11 +10,11 @@
 //! |---|---|---|
 //! | [`dims`] | the fixed sizes | 50 frames in, 10 (or 25) out, 27 features, up to 48 blocks |
 //! | [`window`] | validated input ([`Window`]) and [`Intention`] | `[50][27]` metres |
-//! | [`dct`] | DCT-II over time (folded: even and odd halves) and the 10 used IDCT rows | `[25][25]` × 2, `[50][10]` |
-//! | [`linear`] | the single matrix-product kernel, [`Matrix`], [`Linear`] | `[R][IN]·[IN][OUT]` |
-//! | [`norm`] | LayerNorm over features + residual add, correctly rounded square root | `[27][50]` |
+//! | `dct` | DCT-II over time (folded: even and odd halves) and the 10 used IDCT rows | `[25][25]` × 2, `[50][10]` |
+//! | `linear` | the single matrix-product kernel, [`Matrix`], [`Linear`] | `[R][IN]·[IN][OUT]` |
+//! | `norm` | LayerNorm over features + residual add, correctly rounded square root | `[27][50]` |
 //! | [`element`] | weight storage: `f32`, or `i8` + per-channel scale + per-input shift | |
-//! | [`qmatmul`] | the int8 tables' temporal-layer kernel: int16 activations, exact i32 sums | `[27][50]·[50][50]` |
+//! | `qmatmul` | the int8 tables' temporal-layer kernel: int16 activations, exact i32 sums | `[27][50]·[50][50]` |
 //! | [`weights`] | [`PredictorWeights`], [`ClassifierWeights`] | 496 KiB (f32) |
 //! | [`heading`] | the person's pelvis and [`Heading`]: a window turned about the vertical axis | `[3]`, `(cos, sin)` |
 //! | [`backbone`] | DCT → fc_in → `depth` blocks (48 in the paper) → IDCT rows → fc_out, [`Scratch`] | `[27][50]` → `[10][27]` |
@@ -31,6 +31,10 @@
 //! classifier can also read the end effector's own path over the window, in the left wrist's
 //! slot ([`InputFrame::GripperPath`]); the [`FrameStream`] keeps the end effector of every frame
 //! for it, and a command passes what is known of it as an [`EndEffector`].
+//!
+//! The kernel modules (`dct`, `linear`, `norm`, `qmatmul`, `quantize`, `crc`, `codegen`) are public
+//! for the workspace's own firmware checks, benchmarks, trainer and build script, and hidden from
+//! these docs: they are not part of the API and may change in any release.
 //!
 //! Weights are plain structs: on a microcontroller the root crate `intentmotion` generates them as
 //! `static` tables in flash from a weight file; on a host they are read from a file into a `Box`.
@@ -79,19 +83,26 @@ extern crate std;
 pub mod backbone;
 pub mod classifier;
 #[cfg(feature = "codegen")]
+#[doc(hidden)]
 pub mod codegen;
+#[doc(hidden)]
 pub mod crc;
+#[doc(hidden)]
 pub mod dct;
 pub mod dims;
 pub mod element;
 mod error;
 pub mod format;
 pub mod heading;
+#[doc(hidden)]
 pub mod linear;
+#[doc(hidden)]
 pub mod norm;
 pub mod predictor;
 pub mod protocol;
+#[doc(hidden)]
 pub mod qmatmul;
+#[doc(hidden)]
 pub mod quantize;
 pub mod stream;
 pub mod verdict;

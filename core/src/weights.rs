@@ -6,7 +6,7 @@
 //!
 //! The temporal layers carry no bias: LayerNorm over the features subtracts each DCT row's mean,
 //! and a temporal bias adds the same constant to every feature of a row, so it can never change
-//! the output (proved by a test in [`crate::norm`], and by the parity tests, whose reference
+//! the output (proved by a test in `norm`, and by the parity tests, whose reference
 //! implementation keeps the biases).
 
 use crate::dims::{
@@ -41,7 +41,7 @@ pub struct Block<E: Element> {
 /// fc_in and fc_out stay f32 in every storage: 1.5 % of the weights, 4.3 KB more per model
 /// than int8, and their int8 rounding alone cost a trained receiver predictor +0.84 % body and
 /// +1.91 % right-hand error (fake-quantized, fold 8), more than the 48 temporal layers' with
-/// row shifts (+0.53 % / +0.01 %); see [`crate::quantize`].
+/// row shifts (+0.53 % / +0.01 %); see `quantize`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Backbone<E: Element> {
     /// Linear 27→27 applied to each of the 50 DCT rows (f32 in every storage).
@@ -177,7 +177,7 @@ impl<E: Element> Block<E> {
     }
 
     /// The temporal layer, `[R][50] → [R][50]`: the f32 kernel for f32 weights, the integer
-    /// kernel ([`qmatmul::temporal`]: int16 activations, exact i32 sums) for int8 weights.
+    /// kernel (`qmatmul::temporal`: int16 activations, exact i32 sums) for int8 weights.
     /// `scratch` holds the integer kernel's packed operands (unused with f32 weights).
     #[inline]
     pub fn apply_temporal(

@@ -3,10 +3,10 @@
 //! (candle) of the same model on the same weights, in one run so the ratio is measured side by side.
 //!
 //! Run with `RAYON_NUM_THREADS=1 cargo bench -p intentmotion-trainer --bench forward` so that
-//! candle, like `core`, uses one thread. The build uses the build machine's vector width (see
-//! `.cargo/config.toml`); `RUSTFLAGS="-C target-cpu=x86-64-v3"` (with its own `CARGO_TARGET_DIR`)
-//! builds the AVX2 code on any x86-64 machine. The summary names the host tile `core` was built
-//! with. Weights: the authors' checkpoints from `$INTENTMOTION_SHARED/checkpoints` when present
+//! candle, like `core`, uses one thread. The build uses AVX2 and FMA (`.cargo/config.toml`:
+//! x86-64-v3); `RUSTFLAGS="-C target-cpu=native"` (with its own `CARGO_TARGET_DIR`) uses the
+//! build machine's full vector width (AVX-512 where it has it). The summary names the host tile
+//! `core` was built with. Weights: the authors' checkpoints from `$INTENTMOTION_SHARED/checkpoints` when present
 //! (default `../shared`), else the seeded initialisation (the timing does not depend on the values).
 
 use std::hint::black_box;

@@ -60,6 +60,13 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    if let Err(missing) = cpu_has_the_build_features() {
+        eprintln!(
+            "error: this intentmotion was built for x86-64 CPUs with {missing} (.cargo/config.toml: \
+             target-cpu=x86-64-v3), which this CPU lacks; rebuild it with RUSTFLAGS=\"-C target-cpu=native\""
+        );
+        return ExitCode::FAILURE;
+    }
     if let Some(code) = rerun::rerun_with_serial_kernels() {
         return code;
     }
@@ -70,6 +77,24 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The x86-64 features the binary was compiled for that the CPU it runs on does not have: a
+/// message instead of `SIGILL` on an older CPU. (The check runs before any model code, but the
+/// compiler may use the features anywhere, so it is a courtesy, not a guarantee.)
+fn cpu_has_the_build_features() -> Result<(), &'static str> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        macro_rules! need {
+            ($($feature:tt),*) => {$(
+                if cfg!(target_feature = $feature) && !std::arch::is_x86_feature_detected!($feature) {
+                    return Err($feature);
+                }
+            )*};
+        }
+        need!("avx", "avx2", "fma", "bmi1", "bmi2", "f16c", "lzcnt", "movbe", "avx512f");
+    }
+    Ok(())
 }
 
 fn run(cli: Cli) -> CliResult {

@@ -1,5 +1,5 @@
 //! Optional line checksums, NMEA style: a line may end in `*` and 8 hex digits, the CRC-32
-//! ([`crate::crc`]) of the bytes before the `*`. A damaged checksummed line is refused
+//! (`crc`) of the bytes before the `*`. A damaged checksummed line is refused
 //! (`bad_checksum`) instead of being answered as the different, still valid line it may have
 //! become (a digit changed into another digit), and the reply to a checksummed line carries a
 //! checksum of its own, so the host can refuse a damaged reply too. CRC-32 detects every change
