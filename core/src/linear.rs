@@ -11,9 +11,9 @@ use crate::element::Element;
 
 /// Output rows computed together (register blocking over rows: each weight load is reused this
 /// often): 5 on the Cortex-M4F. On hosts, as many rows as keep a tile's accumulators in
-/// registers: 9 with AVX-512 (9 of its 32 zmm registers; 27 = 3 × 9 rows in the temporal
-/// layers), 6 otherwise (AVX2's 16 ymm registers hold 6 × 2 accumulators, the 2 weight vectors,
-/// the broadcast activation and a product; 9 rows would need 18 accumulators and spill).
+/// registers: 6 with AVX2 (its 16 ymm registers hold 6 × 2 accumulators, the 2 weight vectors,
+/// the broadcast activation and a product; 9 rows would need 18 accumulators and spill), or
+/// [`WIDE_TILE_ROWS`] where the CPU executes AVX-512 (chosen at run time, [`host_tile_rows`]).
 pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") {
     5
 } else if cfg!(target_feature = "avx512f") {
@@ -21,6 +21,21 @@ pub const TILE_ROWS: usize = if cfg!(target_arch = "arm") {
 } else {
     6
 };
+/// Host tile rows on a CPU that executes AVX-512F: 9 of its 32 zmm registers hold 9 accumulators
+/// (27 = 3 × 9 rows in the temporal layers). [`matmul`] takes it at run time on x86-64 (in code
+/// compiled for AVX-512F, `intentmotion_dsp::x86::with_avx512f`), with the `std` feature.
+pub const WIDE_TILE_ROWS: usize = 9;
+
+/// The tile rows [`matmul`] runs with on this CPU: [`WIDE_TILE_ROWS`] on an x86-64 that executes
+/// AVX-512F (with the `std` feature), else [`TILE_ROWS`].
+#[must_use]
+pub fn host_tile_rows() -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if intentmotion_dsp::x86::has_avx512f() {
+        return WIDE_TILE_ROWS;
+    }
+    TILE_ROWS
+}
 /// Output columns computed together. On the Cortex-M4F a 5 × 5 tile keeps 25 accumulators,
 /// 5 weights and 1 activation in the 32 single-precision registers, 10 loads per 25
 /// multiply-adds. On hosts 16 columns are one 512-bit (or two 256-bit) vector. The shapes it was
@@ -54,14 +69,24 @@ pub fn matmul<E: Element, const R: usize, const I: usize, const O: usize>(
     b: &[[E; O]; I],
     out: &mut [[f32; O]; R],
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if intentmotion_dsp::x86::with_avx512f(|| {
+        matmul_tiled::<E, R, I, O, WIDE_TILE_ROWS, TILE_COLS, INPUT_STEPS>(a, b, out);
+    })
+    .is_some()
+    {
+        return;
+    }
     matmul_tiled::<E, R, I, O, TILE_ROWS, TILE_COLS, INPUT_STEPS>(a, b, out);
 }
 
 /// [`matmul`] with an explicit tiling and `STEPS` inputs per loop iteration: `TR × TC` tiles,
 /// then the remaining rows in tiles of 4, 2 and 1 (wider on the Cortex-M4F, see `leftover_cols`)
 /// and the remaining columns in tiles of 8, 4, 2 and 1. Every tiling computes every output with
-/// the same sum in the same order, so all tilings give bit-identical results (tested).
-#[inline]
+/// the same sum in the same order, so all tilings give bit-identical results (tested). On hosts
+/// always inlined, so that [`matmul`]'s AVX-512 path compiles the whole kernel for AVX-512.
+#[cfg_attr(target_arch = "arm", inline)]
+#[cfg_attr(not(target_arch = "arm"), inline(always))]
 pub fn matmul_tiled<
     E: Element,
     const R: usize,
@@ -305,6 +330,11 @@ mod tests {
             matmul_tiled::<f32, R, I, O, 5, 5, 4>(&a, &b, &mut mcu);
             let mut odd = [[0.0; O]; R];
             matmul_tiled::<f32, R, I, O, 3, 7, 3>(&a, &b, &mut odd);
+            // What `matmul` runs on this CPU: on an x86-64 with AVX-512F (and `std`), the 9-row
+            // tile compiled for AVX-512F; else this target's own.
+            let mut dispatched = [[0.0; O]; R];
+            matmul::<f32, R, I, O>(&a, &b, &mut dispatched);
+            assert_eq!(bits(&dispatched), bits(&reference), "run-time tile, {} rows, {R}x{I}x{O}", host_tile_rows());
             assert_eq!(bits(&avx512), bits(&reference), "AVX-512 host tiling {R}x{I}x{O}");
             assert_eq!(bits(&avx2), bits(&reference), "AVX2 host tiling {R}x{I}x{O}");
             assert_eq!(bits(&mcu), bits(&reference), "MCU tiling {R}x{I}x{O}");

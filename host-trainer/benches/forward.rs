@@ -14,7 +14,7 @@ use std::path::PathBuf;
 
 use candle_core::{Device, Tensor};
 use criterion::{Criterion, criterion_group};
-use intentmotion_core::linear::{TILE_COLS, TILE_ROWS};
+use intentmotion_core::linear::{TILE_COLS, host_tile_rows};
 use intentmotion_core::protocol::{REPLY_CAPACITY, Session};
 use intentmotion_core::stream::StreamConfig;
 use intentmotion_core::{EndEffector, FEATURES, FRAMES_IN, Intention, RolloutScratch, Scratch, Window};
@@ -115,13 +115,14 @@ fn fastest_us(id: &str, since: std::time::SystemTime) -> Option<f64> {
     per_iter.reduce(f64::min).map(|ns| ns / 1e3)
 }
 
-/// The vector width `core` was compiled for, which chooses its host tile.
+/// The vector width `core` was compiled for (its AVX-512 tile is chosen at run time, see the
+/// summary's host tile).
 const VECTORS: &str = if cfg!(target_feature = "avx512f") {
-    "AVX-512"
+    "built for AVX-512"
 } else if cfg!(target_feature = "avx2") {
-    "AVX2"
+    "built for AVX2"
 } else {
-    "no AVX2"
+    "built without AVX2"
 };
 
 fn main() {
@@ -134,7 +135,7 @@ fn main() {
         ("medians", median_us(core, started), median_us(peer, started)),
         ("fastest samples", fastest_us(core, started), fastest_us(peer, started)),
     ];
-    let build = format!("{VECTORS}, host tile {TILE_ROWS} × {TILE_COLS}");
+    let build = format!("{VECTORS}, host tile {} × {TILE_COLS}", host_tile_rows());
     for (what, core, peer) in estimates {
         if let (Some(core), Some(peer)) = (core, peer) {
             println!(

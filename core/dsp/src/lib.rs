@@ -11,6 +11,8 @@
 //! | [`smlad`] | `SMLAD`: two signed 16 × 16 multiplies, both added to a 32-bit accumulator | 1 | the int8 temporal layer (`core/src/qmatmul.rs`) |
 //! | [`vsqrt`] | `VSQRT.F32`: the correctly rounded IEEE 754 square root | 14 | the LayerNorm (`core/src/norm.rs`) |
 //!
+//! | [`x86::with_avx512f`] | runs a closure inside a function compiled for AVX-512F, where CPUID says the CPU has it | | the host matrix kernel's 9-row tile (`core/src/linear.rs`) |
+//!
 //! On every other target (the host, a Cortex-M3, a test run) each function is a portable one
 //! with the same result for every input; the [`portable`] module holds them so that a firmware
 //! can check the instruction against them on its own core (`firmware-example` does).
@@ -27,6 +29,12 @@
 //! ```
 #![cfg_attr(not(test), no_std)]
 #![deny(clippy::arithmetic_side_effects, clippy::panic, clippy::indexing_slicing)]
+
+#[cfg(feature = "std")]
+extern crate std;
+
+#[cfg(target_arch = "x86_64")]
+pub mod x86;
 
 /// `acc + lo(x) · lo(y) + hi(x) · hi(y)`, the halves of `x` and `y` read as `i16`, the sum
 /// wrapping modulo 2^32 (`SMLAD` on Armv7E-M, one cycle on the Cortex-M4).

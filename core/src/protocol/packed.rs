@@ -87,9 +87,9 @@ pub fn quantum_scale(decimals: Option<u8>, millimetres: bool) -> f32 {
 #[must_use]
 pub fn quantize(value: f32, scale: f32) -> i32 {
     let q = libm::rintf(value * scale);
-    // `q` is an integer strictly inside ±2^30 here (NaN fails both comparisons), so the
-    // conversion is exact.
-    if q > -LIMIT && q < LIMIT { q as i32 } else { NOT_FINITE }
+    // `q` is an integer strictly inside ±2^30 here (NaN fails the comparison), so the conversion
+    // is exact.
+    if libm::fabsf(q) < LIMIT { q as i32 } else { NOT_FINITE }
 }
 
 /// Writes the packed text of `rows` (base64, no quotes) to `w`: each row's values quantized at
