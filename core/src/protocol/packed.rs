@@ -155,7 +155,7 @@ impl<W: fmt::Write> Base64<'_, W> {
     /// The pending 1–3 bytes as 4 characters (`=` for each byte short of 3).
     fn flush(&mut self) -> fmt::Result {
         let [a, b, c] = self.pending;
-        let n = u32::from(a) << 16 | u32::from(b) << 8 | u32::from(c);
+        let n = u32::from_be_bytes([0, a, b, c]);
         let mut chars = [b'='; 4];
         for (k, ch) in chars.iter_mut().enumerate().take(self.len.saturating_add(1)) {
             let shift = 18u32.saturating_sub(6u32.saturating_mul(k as u32));
@@ -227,6 +227,9 @@ impl core::error::Error for PackedError {}
 /// [`PackedError`]: the text is not base64, a varint is malformed, the values overflow `out`, do
 /// not fill whole frames, or one is out of range.
 pub fn decode(text: &[u8], values_per_frame: usize, out: &mut [i32]) -> Result<usize, PackedError> {
+    if values_per_frame == 0 {
+        return Err(PackedError::PartialFrame { values: 0 });
+    }
     let mut values = 0usize;
     let mut varint = 0u32;
     let mut bits = 0u32;
@@ -243,10 +246,7 @@ pub fn decode(text: &[u8], values_per_frame: usize, out: &mut [i32]) -> Result<u
         }
         let delta = unzigzag(varint);
         let capacity = out.len();
-        let before = match values.checked_sub(values_per_frame) {
-            Some(k) if values_per_frame > 0 => out.get(k).copied().unwrap_or(0),
-            _ => 0,
-        };
+        let before = values.checked_sub(values_per_frame).and_then(|k| out.get(k).copied()).unwrap_or(0);
         let q = before.wrapping_add(delta);
         if !(NOT_FINITE..-NOT_FINITE).contains(&q) {
             return Err(PackedError::OutOfRange { value: *values });
@@ -284,7 +284,7 @@ pub fn decode(text: &[u8], values_per_frame: usize, out: &mut [i32]) -> Result<u
     if bits != 0 {
         return Err(PackedError::BadVarint { value: values });
     }
-    if values_per_frame == 0 || !values.is_multiple_of(values_per_frame) {
+    if !values.is_multiple_of(values_per_frame) {
         return Err(PackedError::PartialFrame { values });
     }
     Ok(values)
@@ -386,9 +386,10 @@ mod tests {
         assert_eq!(decode(b"uAbrAYoREC", 3, &mut q), Err(PackedError::NotBase64 { at: 10 }));
         assert_eq!(decode(b"uAbrAYoREA!B", 3, &mut q), Err(PackedError::NotBase64 { at: 10 }));
         assert_eq!(decode(b"uA==AYoRECAB", 3, &mut q), Err(PackedError::NotBase64 { at: 2 }));
+        assert_eq!(decode(b"u=AA", 1, &mut q), Err(PackedError::NotBase64 { at: 1 }), "padding only at the end");
         assert_eq!(decode(b"uAbrAYoREAAB", 3, &mut q[..5]), Err(PackedError::TooManyValues { capacity: 5 }));
         assert_eq!(decode(b"uAbrAYoREAAB", 4, &mut q), Err(PackedError::PartialFrame { values: 6 }));
-        assert_eq!(decode(b"uAbrAYoREAAB", 0, &mut q), Err(PackedError::PartialFrame { values: 6 }));
+        assert_eq!(decode(b"uAbrAYoREAAB", 0, &mut q), Err(PackedError::PartialFrame { values: 0 }));
         // A varint cut short: 0xb8 alone ("uA==").
         assert_eq!(decode(b"uA==", 1, &mut q), Err(PackedError::BadVarint { value: 0 }));
         // Six continuation bytes, and a fifth byte beyond u32.
@@ -405,6 +406,12 @@ mod tests {
         b64.varint(1 << 31).unwrap();
         b64.finish().unwrap();
         assert_eq!(decode(over.as_bytes(), 1, &mut q), Err(PackedError::OutOfRange { value: 0 }));
+        // u32::MAX is a varint (its fifth byte 0x0f is the largest allowed), beyond the range.
+        let mut widest = String::new();
+        let mut b64 = Base64 { w: &mut widest, pending: [0; 3], len: 0 };
+        b64.varint(u32::MAX).unwrap();
+        b64.finish().unwrap();
+        assert_eq!(decode(widest.as_bytes(), 1, &mut q), Err(PackedError::OutOfRange { value: 0 }));
         assert_eq!(decode(b"", 3, &mut q), Ok(0), "no frames");
         for e in [PackedError::NotBase64 { at: 1 }, PackedError::OutOfRange { value: 2 }] {
             assert!(!e.to_string().is_empty());
