@@ -326,7 +326,17 @@ fn import_pth_then_predict_and_classify_reproduce_golden_case() {
     let window = golden_window(&dir, case);
     let run0 = &case["runs"][0];
     let intention = run0["intention"].as_u64().unwrap().to_string();
-    let stdout = ok(&["predict", "--predictor", s(&predictor), "--window", s(&window), "--intention", &intention]);
+    let stdout = ok(&[
+        "predict",
+        "--predictor",
+        s(&predictor),
+        "--window",
+        s(&window),
+        "--intention",
+        &intention,
+        "--frames",
+        "10",
+    ]);
     let ours: Vec<f64> = stdout.split([',', '\n']).filter(|t| !t.is_empty()).map(|t| t.parse().unwrap()).collect();
     let want = numbers(&run0["forward"]);
     assert_eq!(ours.len(), want.len());
