@@ -123,12 +123,8 @@ impl Message<'_> {
                     Some(25) => true,
                     Some(_) => return Err(ProtocolError::BadValue { field: "frames", expected: "10 or 25" }),
                 };
-                let mut format = reply_format(self.decimals, self.unit, self.select, self.horizons, rollout)?;
-                format.packed = match self.encoding {
-                    None | Some("text") => false,
-                    Some("packed") => true,
-                    Some(_) => return Err(ProtocolError::BadValue { field: "encoding", expected: "text or packed" }),
-                };
+                let format =
+                    reply_format(self.decimals, self.unit, self.encoding, self.select, self.horizons, rollout)?;
                 Ok(Request::Query(Query::Predict { intention, rollout, format }))
             }
             "classify" | "reset" => {
@@ -140,11 +136,12 @@ impl Message<'_> {
     }
 }
 
-/// The predict command's `decimals`, `unit`, `select` and `horizons`, checked (`horizons`
-/// against the frames asked for: 25 if `rollout`, else 10).
+/// The predict command's `decimals`, `unit`, `encoding`, `select` and `horizons`, checked
+/// (`horizons` against the frames asked for: 25 if `rollout`, else 10).
 fn reply_format(
     decimals: Option<u64>,
     unit: Option<&str>,
+    encoding: Option<&str>,
     select: Option<u64>,
     horizons: Option<Horizons>,
     rollout: bool,
@@ -180,7 +177,12 @@ fn reply_format(
         Some("mm") => true,
         Some(_) => return Err(ProtocolError::BadValue { field: "unit", expected: "m or mm" }),
     };
-    Ok(ReplyFormat { decimals, millimetres, joints, horizons, packed: false })
+    let packed = match encoding {
+        None | Some("text") => false,
+        Some("packed") => true,
+        Some(_) => return Err(ProtocolError::BadValue { field: "encoding", expected: "text or packed" }),
+    };
+    Ok(ReplyFormat { decimals, millimetres, joints, horizons, packed })
 }
 
 /// The first present field of `fields` as [`ProtocolError::UnexpectedField`].
