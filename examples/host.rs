@@ -17,8 +17,8 @@ use std::path::Path;
 use intentmotion_core::format::{read_classifier, read_predictor};
 use intentmotion_core::stream::ALL_JOINTS;
 use intentmotion_core::{
-    ClassifierWeights, EndEffector, FEATURES, Frame, FrameStream, PredictorWeights, RIGHT_WRIST, RolloutScratch,
-    Scratch, StreamConfig,
+    ClassifierWeights, FEATURES, Frame, FrameStream, PredictorWeights, RIGHT_WRIST, RolloutScratch, Scratch,
+    StreamConfig,
 };
 
 /// One tracker frame: 27 joint values and the robot's end effector, metres.
@@ -52,9 +52,9 @@ fn main() -> Result<(), Box<dyn Error>> {
         let t_ms = (k as u64 * 100).div_ceil(3);
         stream.push_with_end_effector(t_ms, joints, ALL_JOINTS, Some(*gripper))?;
         let Ok(window) = stream.window() else { continue }; // fewer than 50 usable frames yet
-        let ee = EndEffector { last: stream.last_end_effector(), path: stream.end_effector_path() };
+        let ee = stream.end_effector();
         let verdict = classifier.classify(&window, ee, &mut scratch)?;
-        let future = predictor.rollout(&window, verdict.intention, ee.last, &mut rollout)?; // [25][27] m
+        let future = predictor.rollout(&window, verdict.intention, ee, &mut rollout)?; // [25][27] m
         let hand = |n: usize| &future[n - 1][3 * RIGHT_WRIST..3 * RIGHT_WRIST + 3];
         let numbers: Vec<String> =
             verdict.logits.iter().chain(hand(10)).chain(hand(25)).map(|v| format!("{v:.4}")).collect();

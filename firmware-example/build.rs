@@ -167,7 +167,7 @@ fn write_cases(src: &mut String) -> BuildResult {
         let ee = case_end_effector(seed);
         // A gripper held still over the window: the path a classifier of the gripper's path reads.
         let path = [ee; FRAMES_IN];
-        let known = EndEffector { last: Some(ee), path: Some(&path) };
+        let known = EndEffector::path(&path);
         write!(src, "Case {{ name: {name:?}, window: &")?;
         frames(src, window.frames())?;
         src.push_str(", end_effector: ");
@@ -176,13 +176,13 @@ fn write_cases(src: &mut String) -> BuildResult {
         for intention in Intention::ALL {
             src.push('&');
             let mut forward = Box::new(intentmotion::Scratch::new());
-            frames(src, &PREDICTOR.forward(&window, intention, Some(ee), &mut forward)?)?;
+            frames(src, &PREDICTOR.forward(&window, intention, known, &mut forward)?)?;
             src.push(',');
         }
         src.push_str("], rollout: [");
         for intention in Intention::ALL {
             src.push('&');
-            frames(src, &PREDICTOR.rollout(&window, intention, Some(ee), &mut scratch)?)?;
+            frames(src, &PREDICTOR.rollout(&window, intention, known, &mut scratch)?)?;
             src.push(',');
         }
         let class = CLASSIFIER.classify(&window, known, &mut intentmotion::Scratch::new())?;
@@ -412,14 +412,14 @@ fn write_stream(src: &mut String) -> BuildResult {
     // The robot's end effector, sent with every frame: the last frame's, and its path.
     let ee = Some(stream_end_effector(69));
     let path: [[f32; 3]; FRAMES_IN] = s.held_ee[s.held_ee.len() - FRAMES_IN..].try_into()?;
-    let next = PREDICTOR.forward(&window, Intention::Collaborative, ee, &mut intentmotion::Scratch::new())?;
+    let known = EndEffector { last: ee, path: Some(&path) };
+    let next = PREDICTOR.forward(&window, Intention::Collaborative, known, &mut intentmotion::Scratch::new())?;
     expect(&mut s, "{\"cmd\":\"predict\",\"intention\":0}", "predict, intention 0", &next, Intention::Collaborative)?;
-    let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, ee, &mut scratch)?;
+    let rollout = PREDICTOR.rollout(&window, Intention::NonCollaborative, known, &mut scratch)?;
     let line = "{\"frames\":25,\"cmd\":\"predict\",\"intention\":1}";
     expect(&mut s, line, "predict 25 frames, intention 1", &rollout, Intention::NonCollaborative)?;
-    let known = EndEffector { last: ee, path: Some(&path) };
     let class = CLASSIFIER.classify(&window, known, &mut intentmotion::Scratch::new())?;
-    let pipeline = PREDICTOR.rollout(&window, class.intention, ee, &mut scratch)?;
+    let pipeline = PREDICTOR.rollout(&window, class.intention, known, &mut scratch)?;
     let line = "{\"cmd\":\"predict\",\"frames\":25}";
     expect(&mut s, line, "pipeline: classifier picks the intention", &pipeline, class.intention)?;
     // The same, packed (whole millimetres as base64 varints): the reply text, as the host writes it.

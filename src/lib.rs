@@ -6,12 +6,12 @@
 //! with `INTENTMOTION_WEIGHT_STORAGE=f32|int8` (default f32; [`Storage`] says which was built).
 //!
 //! ```
-//! use intentmotion::{Intention, PREDICTOR, Scratch, Window, FEATURES, FRAMES_IN};
+//! use intentmotion::{EndEffector, Intention, PREDICTOR, Scratch, Window, FEATURES, FRAMES_IN};
 //!
 //! let window = Window::new([[0.5; FEATURES]; FRAMES_IN])?;
 //! let mut scratch = Scratch::new();
 //! // The robot's end effector at the window's last frame (a model of the world frame ignores it).
-//! let end_effector = Some([0.4, -0.2, 1.0]);
+//! let end_effector = EndEffector::at(Some([0.4, -0.2, 1.0]));
 //! let next = PREDICTOR.forward(&window, Intention::Collaborative, end_effector, &mut scratch)?;
 //! assert!(next.iter().flatten().all(|x| x.is_finite()));
 //! # Ok::<(), Box<dyn core::error::Error>>(())

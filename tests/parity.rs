@@ -117,9 +117,9 @@ fn predictor_matches_golden_forward_and_rollout() {
         let window = window(case);
         for run in case["runs"].as_array().expect("runs") {
             let intention = intention(&run["intention"]);
-            let out = weights.forward(&window, intention, None, &mut forward).unwrap();
+            let out = weights.forward(&window, intention, EndEffector::UNKNOWN, &mut forward).unwrap();
             worst.record("predictor forward (m)", max_error(&flat(&out), &run["forward"]), POSITION_TOLERANCE_M);
-            let out = weights.rollout(&window, intention, None, &mut scratch).unwrap();
+            let out = weights.rollout(&window, intention, EndEffector::UNKNOWN, &mut scratch).unwrap();
             worst.record("predictor rollout25 (m)", max_error(&flat(&out), &run["rollout25"]), POSITION_TOLERANCE_M);
         }
     }
@@ -149,9 +149,9 @@ fn int8_models_stay_close_to_golden() {
         let window = window(case);
         for run in case["runs"].as_array().expect("runs") {
             let intention = intention(&run["intention"]);
-            let out = predictor.forward(&window, intention, None, &mut forward).unwrap();
+            let out = predictor.forward(&window, intention, EndEffector::UNKNOWN, &mut forward).unwrap();
             worst.record("int8 predictor forward (m)", max_error(&flat(&out), &run["forward"]), INT8_FORWARD_BOUND_M);
-            let out = predictor.rollout(&window, intention, None, &mut scratch).unwrap();
+            let out = predictor.rollout(&window, intention, EndEffector::UNKNOWN, &mut scratch).unwrap();
             worst.record(
                 "int8 predictor rollout25 (m)",
                 max_error(&flat(&out), &run["rollout25"]),

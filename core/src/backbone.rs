@@ -131,10 +131,10 @@ impl<E: Element> Backbone<E> {
     /// [`InputFrame::Body`]; from the end effector, turned so, in [`InputFrame::EndEffectorBody`].
     ///
     /// # Errors
-    /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and `end_effector`
-    /// is `None`; [`EndEffectorError::BadEndEffector`] if a needed one is not finite or beyond
-    /// ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M).
-    pub fn view(&self, frames: &[Frame; FRAMES_IN], end_effector: Option<[f32; 3]>) -> Result<View, EndEffectorError> {
+    /// [`EndEffectorError::NoEndEffector`] if the model needs the end effector and
+    /// `end_effector.last` is `None`; [`EndEffectorError::BadEndEffector`] if a needed one is not
+    /// finite or beyond ±[`PLAUSIBLE_LIMIT_M`](crate::PLAUSIBLE_LIMIT_M).
+    pub fn view(&self, frames: &[Frame; FRAMES_IN], end_effector: EndEffector<'_>) -> Result<View, EndEffectorError> {
         let origin = match self.end_effector(end_effector)? {
             Some(point) => point,
             None if self.input == InputFrame::Body => frames.last().map_or([0.0; 3], pelvis),
@@ -145,11 +145,11 @@ impl<E: Element> Backbone<E> {
     }
 
     /// The end effector this backbone sees its windows from, checked (`None`: it needs none).
-    fn end_effector(&self, end_effector: Option<[f32; 3]>) -> Result<Option<[f32; 3]>, EndEffectorError> {
+    fn end_effector(&self, end_effector: EndEffector<'_>) -> Result<Option<[f32; 3]>, EndEffectorError> {
         if !self.input.needs_end_effector() {
             return Ok(None);
         }
-        let point = end_effector.ok_or(EndEffectorError::NoEndEffector)?;
+        let point = end_effector.last.ok_or(EndEffectorError::NoEndEffector)?;
         check_values(&point).map_err(|(axis, value)| EndEffectorError::BadEndEffector { axis, value })?;
         Ok(Some(point))
     }
@@ -159,7 +159,7 @@ impl<E: Element> Backbone<E> {
     ///
     /// # Errors
     /// As [`Backbone::view`].
-    pub fn check_end_effector(&self, end_effector: Option<[f32; 3]>) -> Result<(), EndEffectorError> {
+    pub fn check_end_effector(&self, end_effector: EndEffector<'_>) -> Result<(), EndEffectorError> {
         self.end_effector(end_effector).map(|_| ())
     }
 
@@ -175,7 +175,7 @@ impl<E: Element> Backbone<E> {
         end_effector: EndEffector<'a>,
     ) -> Result<Seen<'a>, EndEffectorError> {
         if self.input != InputFrame::GripperPath {
-            return Ok(Seen::at(self.view(frames, end_effector.last)?));
+            return Ok(Seen::at(self.view(frames, end_effector)?));
         }
         let path = checked_path(end_effector)?;
         let origin = path.last().copied().unwrap_or([0.0; 3]);
@@ -190,7 +190,7 @@ impl<E: Element> Backbone<E> {
     pub(crate) fn check_seen(&self, end_effector: EndEffector<'_>) -> Result<(), EndEffectorError> {
         match self.input {
             InputFrame::GripperPath => checked_path(end_effector).map(|_| ()),
-            _ => self.check_end_effector(end_effector.last),
+            _ => self.check_end_effector(end_effector),
         }
     }
 

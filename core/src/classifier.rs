@@ -107,7 +107,7 @@ impl<E: Element> ClassifierWeights<E> {
         let mut one_shot: Option<[Frame; ONE_SHOT_FRAMES]> = None;
         let mut step = 0usize;
         let seen = self.backbone.seen(window.frames(), end_effector)?;
-        let predictor_view = predictor.backbone.view(window.frames(), end_effector.last)?;
+        let predictor_view = predictor.backbone.view(window.frames(), end_effector)?;
         Ok(self.labelled_rollout(window, seen, scratch, |frames, intention, forward| {
             let first = step.saturating_mul(FRAMES_OUT);
             step = step.saturating_add(1);

@@ -46,7 +46,7 @@
 //!
 //! # Example
 //! ```
-//! use intentmotion_core::{Intention, PredictorWeights, Scratch, Window, FEATURES, FRAMES_IN};
+//! use intentmotion_core::{EndEffector, Intention, PredictorWeights, Scratch, Window, FEATURES, FRAMES_IN};
 //!
 //! // A zero-initialised predictor predicts "the person stays where they were last seen",
 //! // which is also where siMLPe's training starts from.
@@ -57,9 +57,9 @@
 //! }
 //! let window = Window::new(frames)?;
 //! let mut scratch = Scratch::new();
-//! // A model of the world frame needs no end effector (`None`); one of `InputFrame::EndEffector`
-//! // needs the robot's, at the window's last frame.
-//! let next = weights.forward(&window, Intention::Collaborative, None, &mut scratch)?;
+//! // A model of the world frame needs no end effector (`EndEffector::UNKNOWN`); one of
+//! // `InputFrame::EndEffector` needs the robot's at the window's last frame (`EndEffector::at`).
+//! let next = weights.forward(&window, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch)?;
 //! assert_eq!(next[9], frames[FRAMES_IN - 1]);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```

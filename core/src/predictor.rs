@@ -20,7 +20,7 @@ use crate::dims::{FEATURES, FRAMES_IN, FRAMES_OUT, Frame, ONE_SHOT_FRAMES, ROLLO
 use crate::element::Element;
 use crate::error::EndEffectorError;
 use crate::weights::{Horizon, PredictorWeights};
-use crate::window::{Intention, Window};
+use crate::window::{EndEffector, Intention, Window};
 
 /// Working memory of a rollout: the sliding window and one forward's scratch (29 KB).
 #[derive(Clone, Debug)]
@@ -47,9 +47,10 @@ impl Default for RolloutScratch {
 impl<E: Element> PredictorWeights<E> {
     /// Predicts the 10 frames after `window` for a person with intention `intention`.
     /// A predictor without a trained embedding (`conditioned == false`) ignores `intention`.
-    /// `end_effector` is the robot's end effector at the window's last frame (metres, the
-    /// window's frame): a predictor of the world frame ignores it, one of the end effector's
-    /// frame needs it.
+    /// `end_effector` is what is known of the robot's end effector (metres, the window's frame,
+    /// the same argument as [`ClassifierWeights::classify`](crate::ClassifierWeights::classify)'s):
+    /// a predictor of the world or the body frame ignores it, one of the end effector's frame
+    /// needs its position at the window's last frame (`end_effector.last`) and never reads a path.
     ///
     /// # Errors
     /// See [`Backbone::view`](crate::Backbone::view).
@@ -57,7 +58,7 @@ impl<E: Element> PredictorWeights<E> {
         &self,
         window: &Window,
         intention: Intention,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
         scratch: &mut Scratch,
     ) -> Result<[Frame; FRAMES_OUT], EndEffectorError> {
         let view = self.backbone.view(window.frames(), end_effector)?;
@@ -74,7 +75,7 @@ impl<E: Element> PredictorWeights<E> {
         &self,
         window: &Window,
         intention: Intention,
-        end_effector: Option<[f32; 3]>,
+        end_effector: EndEffector<'_>,
         scratch: &mut RolloutScratch,
     ) -> Result<[Frame; ROLLOUT_FRAMES], EndEffectorError> {
         let view = self.backbone.view(window.frames(), end_effector)?;
@@ -84,6 +85,15 @@ impl<E: Element> PredictorWeights<E> {
                 rollout(window, scratch, |frames, forward| self.forward_frames(frames, view, intention, forward))
             }
         })
+    }
+
+    /// Whether this predictor can run with `end_effector` (what [`PredictorWeights::forward`] and
+    /// [`PredictorWeights::rollout`] check first), without running it.
+    ///
+    /// # Errors
+    /// As [`PredictorWeights::forward`].
+    pub fn check_end_effector(&self, end_effector: EndEffector<'_>) -> Result<(), EndEffectorError> {
+        self.backbone.check_end_effector(end_effector)
     }
 
     /// The first 10 frames of one forward pass seen as `view` says (for a one-shot model: the
@@ -190,15 +200,18 @@ mod tests {
     fn a_shallow_backbone_runs_only_its_blocks() {
         let (w, mut scratch) = (window(), Box::new(Scratch::new()));
         let deep = busy(Horizon::Rollout);
-        let deep_out = deep.forward(&w, Intention::Collaborative, None, &mut scratch).unwrap();
+        let deep_out = deep.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
         let mut shallow = deep.clone();
         shallow.backbone.depth = 2;
-        let shallow_out = shallow.forward(&w, Intention::Collaborative, None, &mut scratch).unwrap();
+        let shallow_out = shallow.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
         assert_ne!(shallow_out, deep_out, "block 2 of the busy predictor does something");
         assert_eq!(shallow.parameters(), deep.parameters() - 46 * (FRAMES_IN * FRAMES_IN + FRAMES_IN + 2 * FEATURES));
         shallow.backbone.blocks[2] = Block::zeroed();
         shallow.backbone.depth = BLOCKS;
-        assert_eq!(shallow.forward(&w, Intention::Collaborative, None, &mut scratch).unwrap(), shallow_out);
+        assert_eq!(
+            shallow.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap(),
+            shallow_out
+        );
     }
 
     /// A predictor of the end effector's frame is translation-equivariant: the same motion and
@@ -214,10 +227,12 @@ mod tests {
             let (d, ee) = ([1.5f32, -2.0, 0.25], [0.3f32, 0.1, 1.0]);
             let w = window();
             let moved = Window::new(w.frames().map(|f| core::array::from_fn(|k| f[k] + d[k % 3]))).unwrap();
-            let here = relative.rollout(&w, Intention::Collaborative, Some(ee), &mut scratch).unwrap();
+            let here = relative.rollout(&w, Intention::Collaborative, EndEffector::at(Some(ee)), &mut scratch).unwrap();
             let there_ee = core::array::from_fn(|k| ee[k] + d[k]);
-            let there = relative.rollout(&moved, Intention::Collaborative, Some(there_ee), &mut scratch).unwrap();
-            let in_world = world.rollout(&moved, Intention::Collaborative, None, &mut scratch).unwrap();
+            let there = relative
+                .rollout(&moved, Intention::Collaborative, EndEffector::at(Some(there_ee)), &mut scratch)
+                .unwrap();
+            let in_world = world.rollout(&moved, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
             let mut seen = 0.0f32;
             for (a, b) in here.iter().zip(&there) {
                 for k in 0..FEATURES {
@@ -228,10 +243,11 @@ mod tests {
                 seen = a.iter().zip(b).fold(seen, |m, (x, y)| m.max((x - y).abs()));
             }
             assert!(seen > 1e-3, "the world-frame model must see the shift ({seen})");
-            let zero = relative.rollout(&w, Intention::Collaborative, Some([0.0; 3]), &mut scratch).unwrap();
-            assert_eq!(zero, world.rollout(&w, Intention::Collaborative, None, &mut scratch).unwrap());
+            let zero =
+                relative.rollout(&w, Intention::Collaborative, EndEffector::at(Some([0.0; 3])), &mut scratch).unwrap();
+            assert_eq!(zero, world.rollout(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap());
             assert_eq!(
-                relative.forward(&w, Intention::Collaborative, None, &mut scratch.forward),
+                relative.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch.forward),
                 Err(EndEffectorError::NoEndEffector)
             );
         }
@@ -260,23 +276,25 @@ mod tests {
             let mut body = world.clone();
             body.backbone.input = crate::InputFrame::Body;
             let w = window();
-            let here = body.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
+            let here = body.rollout(&w, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
             assert_eq!(
-                body.forward(&w, Intention::NonCollaborative, None, &mut scratch.forward).unwrap()[..],
+                body.forward(&w, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch.forward).unwrap()[..],
                 here[..10]
             );
             for (yaw, d) in [(0.5f32, [1.0f32, -1.0, 0.0]), (core::f32::consts::PI, [0.0; 3]), (-1.3, [-3.0, 2.0, 0.4])]
             {
                 let moved = Window::new(w.frames().map(|f| turned(&f, yaw, [0.0; 3]))).unwrap();
                 let moved = Window::new(moved.frames().map(|f| turned(&f, 0.0, d))).unwrap();
-                let there = body.rollout(&moved, Intention::NonCollaborative, None, &mut scratch).unwrap();
+                let there =
+                    body.rollout(&moved, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
                 let mut worst = 0.0f32;
                 for (a, b) in here.iter().zip(&there) {
                     let a = turned(a, yaw, d);
                     worst = a.iter().zip(b).fold(worst, |m, (x, y)| m.max((x - y).abs()));
                 }
                 assert!(worst < 5e-5, "{horizon:?}, yaw {yaw}: {worst} m");
-                let in_world = world.rollout(&moved, Intention::NonCollaborative, None, &mut scratch).unwrap();
+                let in_world =
+                    world.rollout(&moved, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
                 let expected = here.map(|f| turned(&f, yaw, d));
                 let off = in_world
                     .iter()
@@ -294,11 +312,12 @@ mod tests {
     fn one_shot_and_rollout_horizons() {
         let (w, mut scratch) = (window(), Box::new(RolloutScratch::new()));
         let one_shot = busy(Horizon::OneShot);
-        let all = one_shot.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
-        let first = one_shot.forward(&w, Intention::NonCollaborative, None, &mut scratch.forward).unwrap();
+        let all = one_shot.rollout(&w, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
+        let first =
+            one_shot.forward(&w, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch.forward).unwrap();
         assert_eq!(all[..FRAMES_OUT], first[..]);
         let ten = busy(Horizon::Rollout);
-        let rolled = ten.rollout(&w, Intention::NonCollaborative, None, &mut scratch).unwrap();
+        let rolled = ten.rollout(&w, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
         assert_eq!(rolled[..FRAMES_OUT], first[..], "same weights, same first forward");
         assert_ne!(rolled[FRAMES_OUT..], all[FRAMES_OUT..], "steps 2 and 3 slide the window");
     }
@@ -313,7 +332,7 @@ mod tests {
         p.horizon = Horizon::OneShot;
         p.backbone.fc_out.bias = core::array::from_fn(|f| 0.01 * (f as f32 - 13.0));
         let w = window();
-        let got = p.rollout(&w, Intention::Collaborative, None, &mut RolloutScratch::new()).unwrap();
+        let got = p.rollout(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut RolloutScratch::new()).unwrap();
         assert_eq!(got.len(), ROLLOUT_FRAMES);
         let n = FRAMES_IN as f64;
         for (t, frame) in got.iter().enumerate() {

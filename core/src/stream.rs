@@ -62,7 +62,7 @@ use core::fmt;
 
 use crate::dims::{FEATURES, FRAMES_IN, Frame, JOINTS};
 use crate::error::WindowError;
-use crate::window::{Window, check_values};
+use crate::window::{EndEffector, Window, check_values};
 
 /// The `valid` mask with every joint observed: bits 0..9.
 pub const ALL_JOINTS: u16 = (1 << JOINTS) - 1;
@@ -299,6 +299,16 @@ impl FrameStream {
     pub fn last_end_effector(&self) -> Option<[f32; 3]> {
         let observed = self.observed.last().copied().unwrap_or(0) & END_EFFECTOR_BIT != 0;
         if observed && self.len > 0 { self.end_effectors.last().copied() } else { None }
+    }
+
+    /// What the stream knows of the robot's end effector, as [`ClassifierWeights::classify`] and
+    /// [`PredictorWeights::rollout`] take it: [`FrameStream::last_end_effector`] and
+    /// [`FrameStream::end_effector_path`].
+    ///
+    /// [`ClassifierWeights::classify`]: crate::ClassifierWeights::classify
+    /// [`PredictorWeights::rollout`]: crate::PredictorWeights::rollout
+    pub fn end_effector(&self) -> EndEffector<'_> {
+        EndEffector { last: self.last_end_effector(), path: self.end_effector_path() }
     }
 
     /// The stored slots (up to 50), oldest first.
@@ -571,8 +581,11 @@ mod tests {
         assert_eq!(window, expected);
         let weights = predictor();
         let mut scratch = Scratch::new();
-        let got = weights.forward(&window, Intention::NonCollaborative, None, &mut scratch).unwrap();
-        assert_eq!(got, weights.forward(&expected, Intention::NonCollaborative, None, &mut scratch).unwrap());
+        let got = weights.forward(&window, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
+        assert_eq!(
+            got,
+            weights.forward(&expected, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap()
+        );
         assert_ne!(got[0], frame(49), "the test predictor must not be trivial");
     }
 

@@ -72,12 +72,17 @@ impl Window {
     }
 }
 
-/// What a command knows of the robot's end effector, in the window's frame (metres): the models
-/// of [`InputFrame::EndEffector`](crate::InputFrame) need its position at the window's last
-/// frame (`last`), those of [`InputFrame::GripperPath`](crate::InputFrame) its path over all 50
-/// frames (`path`, seen from its own last point). The two may differ: a
-/// [`FrameStream`](crate::FrameStream) whose last frame came without one has no `last`, but a
-/// path that holds the point seen before.
+/// What a command knows of the robot's end effector, in the window's frame (metres): the one
+/// argument every model call takes for it ([`PredictorWeights::forward`](crate::PredictorWeights::forward),
+/// [`PredictorWeights::rollout`](crate::PredictorWeights::rollout),
+/// [`ClassifierWeights::classify`](crate::ClassifierWeights::classify) and the pipelines). Models
+/// of [`InputFrame::EndEffector`](crate::InputFrame) and `EndEffectorBody`, and predictors of
+/// `GripperPath`, need its position at the window's last frame (`last`); classifiers of
+/// [`InputFrame::GripperPath`](crate::InputFrame) its path over all 50 frames (`path`, seen from
+/// its own last point); models of the world and the body frame read neither.
+/// The two may differ: a [`FrameStream`](crate::FrameStream) whose last frame came without one
+/// has no `last`, but a path that holds the point seen before ([`FrameStream::end_effector`](crate::FrameStream::end_effector)
+/// returns both).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EndEffector<'a> {
     /// At the window's last frame.

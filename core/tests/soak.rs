@@ -379,9 +379,10 @@ fn a_million_faulty_frames_never_corrupt_the_state() {
                         let mut frames = [[0.0; FEATURES]; ROLLOUT_FRAMES];
                         let predicted = chosen.and_then(|i| {
                             if rollout {
-                                frames = predictor.rollout(&window, i, reference_ee, s)?;
+                                frames = predictor.rollout(&window, i, EndEffector::at(reference_ee), s)?;
                             } else {
-                                let next = predictor.forward(&window, i, reference_ee, &mut forward)?;
+                                let next =
+                                    predictor.forward(&window, i, EndEffector::at(reference_ee), &mut forward)?;
                                 frames[..FRAMES_OUT].copy_from_slice(&next);
                             }
                             Ok(i)

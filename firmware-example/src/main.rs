@@ -163,20 +163,19 @@ fn model_checks(report: &mut Report, case: &Case, scratch: &mut Scratch, rollout
         report.check(format_args!("{name}: the input is a valid window"), false);
         return;
     };
-    let ee = Some(case.end_effector.map(f32::from_bits));
     // `[50][3]`: a gripper held still over the window, as `build.rs` classified the case.
     let path = [case.end_effector.map(f32::from_bits); FRAMES_IN];
-    let known = EndEffector { last: ee, path: Some(&path) };
+    let known = EndEffector::path(&path);
     for intention in Intention::ALL {
         let i = intention.label();
-        match PREDICTOR.forward(&window, intention, ee, scratch) {
+        match PREDICTOR.forward(&window, intention, known, scratch) {
             Ok(got) => report.frames(format_args!("{name}: forward, intention {i}"), &got, case.forward[i]),
             Err(_) => report.check(format_args!("{name}: forward, intention {i}: the predictor runs"), false),
         };
     }
     for intention in Intention::ALL {
         let i = intention.label();
-        match PREDICTOR.rollout(&window, intention, ee, rollout) {
+        match PREDICTOR.rollout(&window, intention, known, rollout) {
             Ok(got) => report.frames(format_args!("{name}: rollout, intention {i}"), &got, case.rollout[i]),
             Err(_) => report.check(format_args!("{name}: rollout, intention {i}: the predictor runs"), false),
         };
@@ -247,10 +246,9 @@ fn is_error(text: &[u8], code: &str) -> bool {
 /// Peak stack, sizes and the instruction-count markers (walking window).
 fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mut [u8; REPLY_CAPACITY]) {
     let Some(window) = window_of(CASES[1].window) else { return };
-    let ee = Some(CASES[1].end_effector.map(f32::from_bits));
     let path = [CASES[1].end_effector.map(f32::from_bits); FRAMES_IN]; // `[50][3]`, as in the model checks
-    let known = EndEffector { last: ee, path: Some(&path) };
-    let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, ee, scratch));
+    let known = EndEffector::path(&path);
+    let (_, forward) = measure::peak_stack(|| PREDICTOR.forward(&window, Intention::Collaborative, known, scratch));
     let (_, classify) = measure::peak_stack(|| CLASSIFIER.classify(&window, known, scratch));
     let pipeline = br#"{"cmd":"predict","frames":25}"#;
     let (_, line) = measure::peak_stack(|| session.handle_line(pipeline, reply));
@@ -268,7 +266,7 @@ fn measurements(scratch: &mut Scratch, session: &mut FirmwareSession, reply: &mu
         size_of::<Scratch>(),
         REPLY_CAPACITY
     );
-    if measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, black_box(ee), scratch))
+    if measure::counted(|| PREDICTOR.forward(black_box(&window), Intention::Collaborative, black_box(known), scratch))
         .is_err()
     {
         say!("FAIL the measured predictor needs an end effector it was not given");

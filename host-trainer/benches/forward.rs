@@ -46,10 +46,10 @@ fn bench(c: &mut Criterion) {
     let mut scratch = Box::new(Scratch::new());
     let mut rollout = Box::new(RolloutScratch::new());
     c.bench_function("core predictor forward", |b| {
-        b.iter(|| predictor.forward(black_box(&window), Intention::Collaborative, None, &mut scratch))
+        b.iter(|| predictor.forward(black_box(&window), Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch))
     });
     c.bench_function("core predictor rollout25", |b| {
-        b.iter(|| predictor.rollout(black_box(&window), Intention::Collaborative, None, &mut rollout))
+        b.iter(|| predictor.rollout(black_box(&window), Intention::Collaborative, EndEffector::UNKNOWN, &mut rollout))
     });
     c.bench_function("core classifier forward", |b| {
         b.iter(|| {

@@ -11,7 +11,7 @@
 //! `intentmotion eval` (tested).
 
 use intentmotion_core::stream::{ALL_JOINTS, FrameStream, StreamConfig};
-use intentmotion_core::{FRAMES_IN, JOINTS, PredictorWeights, ROLLOUT_FRAMES, RolloutScratch};
+use intentmotion_core::{EndEffector, FRAMES_IN, JOINTS, PredictorWeights, ROLLOUT_FRAMES, RolloutScratch};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -104,7 +104,7 @@ pub fn evaluate_dropout(
             let (true, Ok(window)) = (sent, stream.window()) else { continue };
             let intention = intention_of(window_label(&trial.intention[t + 1..t + 1 + ROLLOUT_FRAMES]));
             // The robot's end effector is not lost with the tracker's joints.
-            let ee = trial.end_effector.get(t).copied();
+            let ee = EndEffector::at(trial.end_effector.get(t).copied());
             let predicted = predictor.rollout(&window, intention, ee, &mut scratch).map_err(|error| {
                 EvalError::EndEffector { trial: trial.name.clone(), start: t + 1 - FRAMES_IN, error }
             })?;

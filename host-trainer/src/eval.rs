@@ -301,7 +301,7 @@ fn evaluate_range<E: Element>(
         }
         let (win, ee) = (window(trials, w, i)?, end_effector(w, i));
         if let Some(p) = models.predictor {
-            let predicted = named(trials, w, i, p.rollout(&win, intention_of(label), ee.last, &mut scratch))?;
+            let predicted = named(trials, w, i, p.rollout(&win, intention_of(label), ee, &mut scratch))?;
             sums.true_intention.add(&predicted, truth, hand);
         }
         if let Some(c) = models.classifier {
@@ -343,7 +343,7 @@ fn trajectory<E: Element>(
     let predicted = match predictor {
         Some(p) => {
             let (win, intention) = (window(trials, w, i)?, intention_of(w.intentions()[i]));
-            let predicted = p.rollout(&win, intention, end_effector(w, i).last, &mut Box::new(RolloutScratch::new()));
+            let predicted = p.rollout(&win, intention, end_effector(w, i), &mut Box::new(RolloutScratch::new()));
             named(trials, w, i, predicted)?.to_vec()
         }
         None => constant_velocity(input, truth.len()),

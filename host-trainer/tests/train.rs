@@ -82,10 +82,14 @@ fn check_predictor_forward(horizon: Horizon, seed: u64) {
         .flat_map(|(w, &l)| {
             let intention = Intention::from_label(l as usize).unwrap();
             match horizon {
-                Horizon::Rollout => {
-                    weights.forward(w, intention, None, &mut Box::new(Scratch::new())).unwrap().as_flattened().to_vec()
+                Horizon::Rollout => weights
+                    .forward(w, intention, EndEffector::UNKNOWN, &mut Box::new(Scratch::new()))
+                    .unwrap()
+                    .as_flattened()
+                    .to_vec(),
+                Horizon::OneShot => {
+                    weights.rollout(w, intention, EndEffector::UNKNOWN, &mut scratch).unwrap().as_flattened().to_vec()
                 }
-                Horizon::OneShot => weights.rollout(w, intention, None, &mut scratch).unwrap().as_flattened().to_vec(),
             }
         })
         .collect();

@@ -114,7 +114,7 @@ impl<'w, P: Element, C: Element> Session<'w, P, C> {
                 let Self { predictor, classifier, stream, scratch, prediction, classifier_every, verdict, filter } =
                     self;
                 let window = stream.ready_window()?;
-                let end_effector = EndEffector { last: stream.last_end_effector(), path: stream.end_effector_path() };
+                let end_effector = stream.end_effector();
                 let work = Work { scratch, prediction, verdict, filter };
                 work.answer((*predictor, *classifier, *classifier_every), query, window, end_effector)
             }
@@ -186,12 +186,12 @@ impl<'s> Work<'s> {
             }
         };
         if rollout && transformed && predictor.horizon == Horizon::OneShot {
-            let view = predictor.backbone.view(window.frames(), end_effector.last)?;
+            let view = predictor.backbone.view(window.frames(), end_effector)?;
             *prediction = predictor.one_shot_on_transform(window.frames(), view, intention, &mut scratch.forward);
         } else if rollout {
-            *prediction = predictor.rollout(window, intention, end_effector.last, scratch)?;
+            *prediction = predictor.rollout(window, intention, end_effector, scratch)?;
         } else {
-            let next = predictor.forward(window, intention, end_effector.last, &mut scratch.forward)?;
+            let next = predictor.forward(window, intention, end_effector, &mut scratch.forward)?;
             for (dst, src) in prediction.iter_mut().zip(&next) {
                 *dst = *src;
             }
@@ -337,22 +337,22 @@ mod tests {
         let mut scratch = RolloutScratch::new();
         let (p, c) = (&models.predictor, &models.classifier);
 
-        let next = p.forward(&window, Intention::NonCollaborative, None, &mut scratch.forward).unwrap();
+        let next = p.forward(&window, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch.forward).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":1}"#));
         assert_eq!((bits(&got), label), (bits(&next), 1));
         assert_ne!(next[0], frame(49), "the test predictor must not be trivial");
 
-        let rollout = p.rollout(&window, Intention::Collaborative, None, &mut scratch).unwrap();
+        let rollout = p.rollout(&window, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","intention":0,"frames":25}"#));
         assert_eq!((bits(&got), label), (bits(&rollout), 0));
 
         let class = c.classify(&window, EndEffector::UNKNOWN, &mut scratch.forward).unwrap();
         assert_eq!(class.intention, Intention::NonCollaborative);
-        let next = p.forward(&window, class.intention, None, &mut scratch.forward).unwrap();
+        let next = p.forward(&window, class.intention, EndEffector::UNKNOWN, &mut scratch.forward).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict"}"#));
         assert_eq!((bits(&got), label), (bits(&next), 1));
 
-        let rollout = p.rollout(&window, class.intention, None, &mut scratch).unwrap();
+        let rollout = p.rollout(&window, class.intention, EndEffector::UNKNOWN, &mut scratch).unwrap();
         let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","frames":25}"#));
         assert_eq!((bits(&got), label), (bits(&rollout), 1));
 
@@ -555,10 +555,10 @@ mod tests {
                 reply(&mut session, &frame_line(33 * k as u64, &frame(k)).replace('}', &ee));
             }
             let (stream, window) = (session.stream(), session.stream().window().unwrap());
-            let ee = EndEffector { last: stream.last_end_effector(), path: stream.end_effector_path() };
+            let ee = stream.end_effector();
             let mut scratch = Box::new(RolloutScratch::new());
             let class = models.classifier.classify(&window, ee, &mut scratch.forward).unwrap();
-            let want = models.predictor.rollout(&window, class.intention, ee.last, &mut scratch).unwrap();
+            let want = models.predictor.rollout(&window, class.intention, ee, &mut scratch).unwrap();
             let (got, label) = prediction_of(&reply(&mut session, r#"{"cmd":"predict","frames":25}"#));
             let frames = (classifier_frame, predictor_frame);
             assert_eq!((bits(&got), label), (bits(&want), class.intention.label()), "{frames:?}");
@@ -618,10 +618,16 @@ mod tests {
         reply(&mut session, &frame_line(33 * 50, &frame(50)).replace('}', r#","ee":[0.5,-1.25,1]}"#));
         let window = session.stream().window().unwrap();
         let mut scratch = Box::new(RolloutScratch::new());
-        let expected = models.predictor.rollout(&window, Intention::NonCollaborative, Some(ee), &mut scratch).unwrap();
+        let expected = models
+            .predictor
+            .rollout(&window, Intention::NonCollaborative, EndEffector::at(Some(ee)), &mut scratch)
+            .unwrap();
         let mut world = (*models.predictor).clone();
         world.backbone.input = InputFrame::World;
-        assert_ne!(expected, world.rollout(&window, Intention::NonCollaborative, None, &mut scratch).unwrap());
+        assert_ne!(
+            expected,
+            world.rollout(&window, Intention::NonCollaborative, EndEffector::UNKNOWN, &mut scratch).unwrap()
+        );
         let request = Request::Query(Query::Predict {
             intention: Some(Intention::NonCollaborative),
             rollout: true,
@@ -635,8 +641,10 @@ mod tests {
         let models = models();
         let mut session = ready(&models);
         let window = session.stream().window().unwrap();
-        let expected =
-            models.predictor.rollout(&window, Intention::Collaborative, None, &mut RolloutScratch::new()).unwrap();
+        let expected = models
+            .predictor
+            .rollout(&window, Intention::Collaborative, EndEffector::UNKNOWN, &mut RolloutScratch::new())
+            .unwrap();
         let format = ReplyFormat { decimals: Some(2), joints: 64, horizons: 1, millimetres: true, packed: false };
         let request =
             Request::Query(Query::Predict { intention: Some(Intention::Collaborative), rollout: true, format });

@@ -44,7 +44,7 @@ pub fn run(args: &Args) -> CliResult {
     writeln!(out, "class,{}", class.intention.label())?;
     if let Some(path) = &args.predictor {
         let predictor = load_predictor(path)?;
-        predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(path, e))?;
+        predictor.check_end_effector(ee).map_err(|e| end_effector_error(path, e))?;
         let labelled = classifier.rollout_with(&predictor, window, ee, &mut Box::new(RolloutScratch::new()))?;
         let steps: Vec<String> = labelled.steps.iter().map(|s| s.intention.label().to_string()).collect();
         writeln!(out, "step_classes,{}", steps.join(","))?;

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use intentmotion_core::{FRAMES_IN, FRAMES_OUT, Intention, Scratch, Window};
+use intentmotion_core::{EndEffector, FRAMES_IN, FRAMES_OUT, Intention, Scratch, Window};
 use intentmotion_trainer::data::{SyntheticConfig, Trial, generate};
 use intentmotion_trainer::eval::{EvalConfig, Models, evaluate};
 use intentmotion_trainer::loss::LossConfig;
@@ -85,7 +85,7 @@ pub fn run(args: &Args) -> CliResult {
     let first = test.trials.first().ok_or("no test trial")?;
     let window =
         Window::from_flat(first.frames.get(..FRAMES_IN).ok_or("test trial shorter than 50 frames")?.as_flattened())?;
-    let ee = first.end_effector.get(FRAMES_IN - 1).copied();
+    let ee = EndEffector::at(first.end_effector.get(FRAMES_IN - 1).copied());
     let next = exported.forward(&window, Intention::Collaborative, ee, &mut Box::new(Scratch::new()))?;
     let hand = intentmotion_core::RIGHT_WRIST;
     println!("{table}");

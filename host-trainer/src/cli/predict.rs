@@ -99,16 +99,16 @@ pub fn run(args: &Args) -> CliResult {
     let rollout = args.frames == 25;
     // A model that sees the window from the end effector needs --end-effector: checked here, where
     // the error can name its file.
-    predictor.backbone.check_end_effector(ee.last).map_err(|e| end_effector_error(&args.predictor, e))?;
+    predictor.check_end_effector(ee).map_err(|e| end_effector_error(&args.predictor, e))?;
     if let (IntentionSource::Classifier(classifier), Some(path)) = (&source, &args.classifier) {
         classifier.check_end_effector(ee).map_err(|e| end_effector_error(path, e))?;
     }
     let rows: Vec<Frame> = match (source, rollout) {
         (IntentionSource::Given(intention), true) => {
-            predictor.rollout(window, intention, ee.last, &mut Box::new(RolloutScratch::new()))?.to_vec()
+            predictor.rollout(window, intention, ee, &mut Box::new(RolloutScratch::new()))?.to_vec()
         }
         (IntentionSource::Given(intention), false) => {
-            predictor.forward(window, intention, ee.last, &mut Box::new(Scratch::new()))?.to_vec()
+            predictor.forward(window, intention, ee, &mut Box::new(Scratch::new()))?.to_vec()
         }
         (IntentionSource::Classifier(classifier), true) => {
             let scratch = &mut Box::new(RolloutScratch::new());
@@ -122,7 +122,7 @@ pub fn run(args: &Args) -> CliResult {
             let mut scratch = Box::new(Scratch::new());
             let intention = classifier.classify(window, ee, &mut scratch)?.intention;
             eprintln!("intention chosen by the classifier: {}", intention.label());
-            predictor.forward(window, intention, ee.last, &mut scratch)?.to_vec()
+            predictor.forward(window, intention, ee, &mut scratch)?.to_vec()
         }
     };
     let mut out = std::io::stdout().lock();
