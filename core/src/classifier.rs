@@ -314,7 +314,91 @@ mod tests {
             Err(EndEffectorError::BadEndEffector { axis: 2, value: 25.0 })
         );
         assert_eq!(relative.self_rollout(&w, EndEffector::UNKNOWN, &mut scratch), Err(EndEffectorError::NoEndEffector));
+        assert_eq!(relative.check_end_effector(EndEffector::UNKNOWN), Err(EndEffectorError::NoEndEffector));
+        assert_eq!(
+            relative.check_end_effector(EndEffector::at(Some([0.0, 0.0, 25.0]))),
+            Err(EndEffectorError::BadEndEffector { axis: 2, value: 25.0 })
+        );
+        assert_eq!(relative.check_end_effector(EndEffector::at(Some([0.5, 0.0, 1.0]))), Ok(()));
+        assert_eq!(world.check_end_effector(EndEffector::UNKNOWN), Ok(()));
         let ignored = world.classify(&w, EndEffector::at(Some([9.0, 9.0, 9.0])), &mut scratch.forward);
         assert_eq!(ignored, world.classify(&w, EndEffector::UNKNOWN, &mut scratch.forward));
+    }
+
+    /// Equal logits are collaborative (label 0, as argmax takes the first): a zeroed classifier's
+    /// logits are both 0.
+    #[test]
+    fn a_tie_is_collaborative() {
+        let zeroed = Box::new(ClassifierWeights::<f32>::zeroed());
+        let mut scratch = Box::new(Scratch::new());
+        let got = zeroed.classify(&window([0.3, -0.2, 1.0]), EndEffector::UNKNOWN, &mut scratch).unwrap();
+        assert_eq!(got, Classification { logits: [0.0; INTENTIONS], intention: Intention::Collaborative });
+    }
+
+    /// `x · W + b` in f64 for one row, with a ReLU after it or not.
+    fn reference_layer<const I: usize, const O: usize>(
+        x: &[f64; I],
+        layer: &crate::linear::Linear<f32, I, O>,
+        relu: bool,
+    ) -> [f64; O] {
+        core::array::from_fn(|o| {
+            let y = f64::from(layer.bias[o])
+                + x.iter().zip(&layer.matrix.weight).map(|(x, w)| x * f64::from(w[o])).sum::<f64>();
+            if relu { y.max(0.0) } else { y }
+        })
+    }
+
+    /// The head is `logits(relu(hidden2(relu(hidden1(x)))))`: checked against the same layers
+    /// in f64 (to 1e-5), on an input that makes some hidden units negative, so that each ReLU counts.
+    #[test]
+    fn the_head_is_two_relu_layers_and_the_logits() {
+        let mut c = classifier(InputFrame::World);
+        c.head.hidden1.bias = core::array::from_fn(|o| (o % 5) as f32 * 0.02 - 0.04);
+        c.head.hidden2.bias = core::array::from_fn(|o| (o % 3) as f32 * 0.01 - 0.01);
+        c.head.logits.bias = [0.05, -0.05];
+        let pooled: [f32; FEATURES] = core::array::from_fn(|k| (k as f32 * 0.37).sin());
+        let x = pooled.map(f64::from);
+        let want = reference_layer(
+            &reference_layer(&reference_layer(&x, &c.head.hidden1, true), &c.head.hidden2, true),
+            &c.head.logits,
+            false,
+        );
+        let got = c.head.forward(&pooled);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((f64::from(*g) - w).abs() < 1e-5, "{got:?} vs {want:?}");
+        }
+        for (first, second) in [(false, true), (true, false)] {
+            let h = reference_layer(&reference_layer(&x, &c.head.hidden1, first), &c.head.hidden2, second);
+            let without = reference_layer(&h, &c.head.logits, false);
+            let change = without.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(change > 1e-3, "a ReLU left out must change the logits ({change})");
+        }
+    }
+
+    /// With a one-shot predictor, the pipeline's 25 frames are that predictor's one forward pass
+    /// with the observed window's label; with a 10-frame predictor, its first 10 frames are one
+    /// forward pass of the observed window.
+    #[test]
+    fn the_pipeline_runs_a_one_shot_predictor_once() {
+        let c = classifier(InputFrame::World);
+        let mut p = Box::new(PredictorWeights::<f32>::zeroed(true));
+        p.backbone.fc_in.matrix.weight = c.backbone.fc_in.matrix.weight;
+        p.backbone.fc_out.matrix.weight =
+            core::array::from_fn(|i| core::array::from_fn(|o| ((i + o) % 3) as f32 * 0.1 - 0.1));
+        p.backbone.blocks[0].temporal.weight = c.backbone.blocks[0].temporal.weight;
+        p.backbone.depth = 1;
+        p.embedding = core::array::from_fn(|l| core::array::from_fn(|k| (k % 4) as f32 * 0.01 + l as f32 * 0.02));
+        let w = window([0.0; 3]);
+        let mut scratch = Box::new(RolloutScratch::new());
+        for horizon in [Horizon::OneShot, Horizon::Rollout] {
+            p.horizon = horizon;
+            let got = c.rollout_with(&p, &w, EndEffector::UNKNOWN, &mut scratch).unwrap();
+            let label = got.steps[0].intention;
+            let first = p.forward(&w, label, EndEffector::UNKNOWN, &mut scratch.forward).unwrap();
+            assert_eq!(got.frames[..FRAMES_OUT], first[..], "{horizon:?}");
+            if horizon == Horizon::OneShot {
+                assert_eq!(got.frames, p.rollout(&w, label, EndEffector::UNKNOWN, &mut scratch).unwrap());
+            }
+        }
     }
 }

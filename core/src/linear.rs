@@ -302,6 +302,17 @@ mod tests {
         assert_eq!(out, [[1.0, 2.0, 0.0], [3.0, 4.0, 2.0], [-1.0, 0.5, -2.5]]);
     }
 
+    /// `host_tile_rows` (what the benchmarks report) names the tile `matmul` dispatches to: the
+    /// 9-row tile where the CPU executes AVX-512F, else this target's.
+    #[test]
+    fn the_reported_tile_is_the_dispatched_one() {
+        #[cfg(target_arch = "x86_64")]
+        let wide = intentmotion_dsp::x86::has_avx512f();
+        #[cfg(not(target_arch = "x86_64"))]
+        let wide = false;
+        assert_eq!(host_tile_rows(), if wide { WIDE_TILE_ROWS } else { TILE_ROWS });
+    }
+
     /// The host tilings (AVX-512 and other), the Cortex-M4F tiling and an untiled reference
     /// agree bit for bit on every shape the model uses.
     #[test]

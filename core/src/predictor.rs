@@ -250,6 +250,13 @@ mod tests {
                 relative.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch.forward),
                 Err(EndEffectorError::NoEndEffector)
             );
+            assert_eq!(relative.check_end_effector(EndEffector::UNKNOWN), Err(EndEffectorError::NoEndEffector));
+            assert_eq!(
+                relative.check_end_effector(EndEffector::at(Some([f32::INFINITY, 0.0, 0.0]))),
+                Err(EndEffectorError::BadEndEffector { axis: 0, value: f32::INFINITY })
+            );
+            assert_eq!(relative.check_end_effector(EndEffector::at(Some(ee))), Ok(()));
+            assert_eq!(world.check_end_effector(EndEffector::UNKNOWN), Ok(()));
         }
     }
 
