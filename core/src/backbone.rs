@@ -356,3 +356,62 @@ fn transpose<const R: usize, const C: usize>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dct::{IDCT_COLS, IDCT_ROW_SUMS};
+    use core::array::from_fn;
+
+    /// A backbone whose fc_out (weights and bias) is non-zero, and scratch holding a residual
+    /// stream `z` (`[27][50]`) of known values.
+    fn with_z() -> (Box<Backbone<f32>>, Box<Scratch>) {
+        let mut b = Box::new(Backbone::<f32>::zeroed());
+        b.fc_out.matrix.weight = from_fn(|i| from_fn(|o| ((i * 7 + o * 3) % 11) as f32 * 0.02 - 0.1));
+        b.fc_out.bias = from_fn(|o| (o % 5) as f32 * 0.03 - 0.06);
+        let mut s = Box::new(Scratch::new());
+        s.feature_major = from_fn(|f| from_fn(|k| ((f * 13 + k * 5) % 17) as f32 * 0.05 - 0.4));
+        (b, s)
+    }
+
+    /// `pooled` is fc_out of the mean of `z`'s DCT rows 0..10: checked against f64 to 1e-5.
+    #[test]
+    fn pooled_is_fc_out_of_the_mean_of_the_first_ten_rows() {
+        let (b, s) = with_z();
+        let mean: [f64; FEATURES] = from_fn(|f| {
+            s.feature_major[f].iter().take(FRAMES_OUT).map(|&x| f64::from(x)).sum::<f64>() / FRAMES_OUT as f64
+        });
+        let want: [f64; FEATURES] = from_fn(|o| {
+            f64::from(b.fc_out.bias[o])
+                + mean.iter().zip(&b.fc_out.matrix.weight).map(|(m, w)| m * f64::from(w[o])).sum::<f64>()
+        });
+        let got = b.pooled(&s);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((f64::from(*g) - w).abs() < 1e-5, "{got:?} vs {want:?}");
+        }
+    }
+
+    /// Turned to a heading, `motion` is fc_out's output with its bias, turned back to the
+    /// window's axes, plus the last frame: the unturned motion less the last frame, turned, plus
+    /// the last frame (to 1e-5).
+    #[test]
+    fn a_turned_motion_turns_fc_outs_output_and_its_bias() {
+        let (b, s) = with_z();
+        let frames: [Frame; FRAMES_IN] = from_fn(|t| from_fn(|k| 0.01 * t as f32 + 0.1 * k as f32));
+        let mut facing = [0.0f32; FEATURES];
+        facing[6..9].copy_from_slice(&[0.6, 0.8, 0.0]); // right shoulder; the left one at 0
+        let heading = Heading::of(&[facing]);
+        assert_ne!(heading, Heading::NONE);
+        let last = frames[FRAMES_IN - 1];
+        let plain = b.motion(&frames, None, &s, &IDCT_COLS, &IDCT_ROW_SUMS);
+        let turned = b.motion(&frames, Some(heading), &s, &IDCT_COLS, &IDCT_ROW_SUMS);
+        for (p, t) in plain.iter().zip(&turned) {
+            let mut want: Frame = from_fn(|k| p[k] - last[k]);
+            heading.turn_row_to_world(&mut want);
+            for k in 0..FEATURES {
+                assert!((want[k] + last[k] - t[k]).abs() < 1e-5, "feature {k}: {} vs {}", want[k] + last[k], t[k]);
+            }
+        }
+        assert_ne!(plain, turned, "the turn counts");
+    }
+}

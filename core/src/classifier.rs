@@ -276,6 +276,8 @@ mod tests {
             path_reader.classify(&w, EndEffector::at(last), &mut scratch.forward),
             Err(EndEffectorError::NoEndEffectorPath)
         );
+        assert_eq!(path_reader.check_end_effector(EndEffector::at(last)), Err(EndEffectorError::NoEndEffectorPath));
+        assert_eq!(path_reader.check_end_effector(EndEffector::path(&path)), Ok(()));
         let mut bad = path;
         bad[7][2] = f32::INFINITY;
         assert_eq!(

@@ -194,6 +194,33 @@ mod tests {
         Window::new(frames).unwrap()
     }
 
+    /// The intention's embedding row is added to fc_in's output, as a bias would be: a predictor
+    /// with embedding `e` predicts what one with `e` folded into fc_in's bias predicts (to within
+    /// the rounding of `(W x + b) + e` against `W x + (b + e)`), and the embedding counts.
+    #[test]
+    fn the_embedding_is_added_after_fc_in() {
+        let (w, mut scratch) = (window(), Box::new(Scratch::new()));
+        let p = busy(Horizon::Rollout);
+        let intention = Intention::NonCollaborative;
+        let mut folded = p.clone();
+        folded.embedding = [[0.0; FEATURES]; crate::dims::INTENTIONS];
+        for (b, e) in folded.backbone.fc_in.bias.iter_mut().zip(p.offset(intention)) {
+            *b += *e;
+        }
+        let got = p.forward(&w, intention, EndEffector::UNKNOWN, &mut scratch).unwrap();
+        let want = folded.forward(&w, intention, EndEffector::UNKNOWN, &mut scratch).unwrap();
+        let plain = p.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
+        let worst = |a: &[Frame; FRAMES_OUT], b: &[Frame; FRAMES_OUT]| {
+            a.iter()
+                .flatten()
+                .zip(b.iter().flatten())
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, |m, d| if d.is_nan() { f32::INFINITY } else { m.max(d) })
+        };
+        assert!(worst(&got, &want) < 1e-4, "{}", worst(&got, &want));
+        assert!(worst(&got, &plain) > 1e-3, "the embedding must count ({})", worst(&got, &plain));
+    }
+
     /// A backbone runs its first `depth` blocks only: whatever the blocks beyond hold, its output
     /// is the output of the same weights with those blocks zeroed (a zero block is the identity).
     #[test]

@@ -164,6 +164,22 @@ mod tests {
         m.weight.map(|row| core::array::from_fn(|o| f32::from(row[o]) * bf16_to_f32(m.scales[o])))
     }
 
+    /// A column too small for a positive bf16 scale (its largest |w| / 127 rounds to 0) has scale
+    /// 0, codes 0 and a DC refinement of 0: no code that the zero scale would hide (`w / 0` is
+    /// infinite, and would clamp to ±127).
+    #[test]
+    fn a_column_whose_scale_underflows_is_all_zero_codes() {
+        let mut w = Matrix::<f32, 2, 2>::zeroed();
+        w.weight[0][0] = f32::from_bits(1); // the smallest subnormal, 1.4e-45
+        w.weight[1][0] = -f32::from_bits(1);
+        w.weight[0][1] = 0.5;
+        let q = w.quantize();
+        assert_eq!(q.scales[0], 0);
+        assert_eq!(q.weight.map(|row| row[0]), [0, 0]);
+        assert!(q.weight[0][1] > 120, "the other column is quantized as usual");
+        assert_eq!(dc_refinement(&w, &q)[0], 0);
+    }
+
     #[test]
     fn bf16_at_least_rounds_up_and_is_exact_when_representable() {
         assert_eq!(bf16_to_f32(bf16_at_least(1.0)), 1.0);
