@@ -105,6 +105,8 @@ pub mod qmatmul;
 #[doc(hidden)]
 pub mod quantize;
 pub mod stream;
+#[cfg(test)]
+mod test_support;
 pub mod verdict;
 pub mod weights;
 pub mod window;

@@ -137,11 +137,7 @@ fn column_statistics<const C: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The larger of two errors, a NaN error counting as infinite (`f32::max` would drop it).
-    fn nan_is_infinite_max(worst: f32, error: f32) -> f32 {
-        if error.is_nan() { f32::INFINITY } else { worst.max(error) }
-    }
+    use crate::test_support::nan_is_infinite_max;
 
     fn sample() -> [[f32; FRAMES_IN]; FEATURES] {
         core::array::from_fn(|f| core::array::from_fn(|k| ((f * 7 + k * 3) % 11) as f32 * 0.1 - 0.4))

@@ -215,7 +215,7 @@ mod tests {
                 .flatten()
                 .zip(b.iter().flatten())
                 .map(|(x, y)| (x - y).abs())
-                .fold(0.0f32, |m, d| if d.is_nan() { f32::INFINITY } else { m.max(d) })
+                .fold(0.0f32, crate::test_support::nan_is_infinite_max)
         };
         assert!(worst(&got, &want) < 1e-4, "{}", worst(&got, &want));
         assert!(worst(&got, &plain) > 1e-3, "the embedding must count ({})", worst(&got, &plain));
