@@ -824,7 +824,10 @@ mod tests {
 
         let mut simlpe = Box::new(PredictorWeights::<i8>::zeroed(false));
         let bytes = predictor(&mut *simlpe);
+        // Read over a conditioned model, a file without embedding leaves none behind.
         let mut back = Box::new(PredictorWeights::<i8>::zeroed(true));
+        read_predictor(&predictor(&mut *Box::new(PredictorWeights::<i8>::zeroed(true))), &mut *back).unwrap();
+        assert!(back.embedding != simlpe.embedding);
         let header = read_predictor(&bytes, &mut *back).unwrap();
         assert_eq!((header.kind, header.storage), (ModelKind::PredictorNoIntention, Storage::Int8));
         assert!(*back == *simlpe);
@@ -1147,6 +1150,8 @@ mod tests {
         for len in [u16::MAX, MAX_NOTE_LEN as u16 + 1] {
             let mut bad = weights.to_weight_file_with_note(&"a".repeat(MAX_NOTE_LEN));
             bad[HEADER_LEN..TENSORS].copy_from_slice(&len.to_le_bytes());
+            // The byte after the note is text too: MAX_NOTE_LEN + 1 bytes of UTF-8, too long only.
+            bad[TENSORS + MAX_NOTE_LEN] = b'a';
             refresh(&mut bad);
             assert_eq!(read_header(&bad), Err(FormatError::BadNote { len }));
         }
