@@ -8,6 +8,7 @@ use crate::stream::StreamError;
 
 /// Why a line was rejected. See the [protocol module docs](super) for the codes.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum ProtocolError {
     /// The line outgrew the line buffer.
     LineTooLong {
@@ -134,13 +135,6 @@ impl fmt::Display for ProtocolError {
 }
 
 impl core::error::Error for ProtocolError {}
-
-#[cfg(feature = "defmt")]
-impl defmt::Format for ProtocolError {
-    fn format(&self, f: defmt::Formatter<'_>) {
-        defmt::write!(f, "{}: {}", self.code(), defmt::Display2Format(self));
-    }
-}
 
 #[cfg(test)]
 mod tests {
