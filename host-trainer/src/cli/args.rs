@@ -122,9 +122,9 @@ pub struct RecipeArgs {
     #[arg(long, value_parser = parse_blocks, conflicts_with = "init")]
     pub blocks: Option<usize>,
     /// Recipe: `intentmotion` (the best measured by cross-validation: embedding, L_re + L_v + L_rer +
-    /// L_vr, a warm-up over 5 % of the iterations; its classifier without reversed windows, with a
-    /// decision offset of 0.5, seeing each window from the end effector), `paper` (as the paper
-    /// trains it: all five losses, no warm-up; its classifier on reversed windows, no offset, in the
+    /// L_vr, a warm-up over 5 % of the iterations, no reversed windows, each window seen from the
+    /// end effector turned to the person; its classifier with a decision offset of 0.5), `paper`
+    /// (as the paper trains it: all five losses, no warm-up, reversed windows, no offset, in the
     /// world frame; `full` is its former name) or `simlpe` (the paper's siMLPe: no embedding,
     /// L_re + L_v, no warm-up).
     #[arg(long, value_enum, default_value_t = Recipe::IntentMotion)]
@@ -194,7 +194,7 @@ pub struct RecipeArgs {
     #[arg(long, default_value_t = 1e-4)]
     pub weight_decay: f32,
     /// Probability of reversing a training window in time (unused with --batch-order). Default: the
-    /// recipe's (0.5, the paper's, but 0 for an `intentmotion` classifier, README).
+    /// recipe's (0.5, the paper's; 0 for `intentmotion`, docs/training.md).
     #[arg(long)]
     pub reverse: Option<f64>,
     /// Floor-plane augmentation: rotate each training window (and its end effector) about the
@@ -255,14 +255,16 @@ impl Recipe {
         !matches!(self, Self::Simlpe)
     }
 
-    /// The probability of reversing a training window in time: the paper's 0.5, but 0 for a
-    /// classifier of the `intentmotion` recipe. A reversed window keeps its label, so the paper's
-    /// classifier also learns retreats played backwards as "non-collaborative"; without them its
-    /// cross-validated macro-F1 rose on both tracks (README).
-    pub const fn reverse(self, classifier: bool) -> f64 {
-        match (self, classifier) {
-            (Self::IntentMotion, true) => 0.0,
-            _ => 0.5,
+    /// The probability of reversing a training window in time: the paper's 0.5, but 0 for the
+    /// `intentmotion` recipe. A reversed window keeps its label, so the paper's classifier also
+    /// learns retreats played backwards as "non-collaborative"; and seen from the end effector
+    /// turned to the person, a window played backwards is a person walking backwards. Without
+    /// them the cross-validated macro-F1 and the predictor's errors improved on both tracks
+    /// (docs/results.md).
+    pub const fn reverse(self) -> f64 {
+        match self {
+            Self::IntentMotion => 0.0,
+            Self::Paper | Self::Simlpe => 0.5,
         }
     }
 
@@ -507,7 +509,7 @@ impl RecipeArgs {
             warmup: self.warmup.unwrap_or(self.recipe.warmup(self.iters, self.is_classifier())),
             weight_decay: self.weight_decay,
             seed: self.seed,
-            reverse_p: self.reverse.unwrap_or(self.recipe.reverse(self.is_classifier())),
+            reverse_p: self.reverse.unwrap_or(self.recipe.reverse()),
             losses,
             end_effector: match self.lc_end_effector {
                 EeFrame::Target => EndEffectorFrame::LastTarget,
@@ -626,9 +628,10 @@ mod tests {
         // the classifier keeps the paper's schedule unless asked
         assert_eq!(recipe(&["--model", "classifier"]).config().warmup, 0);
         assert_eq!(recipe(&["--model", "classifier", "--warmup", "100"]).config().warmup, 100);
-        // windows are reversed as in the paper, but for the default recipe's classifier; the
-        // decision offset is the default recipe's alone; each flag overrides it
-        assert_eq!((recipe(&[]).config().reverse_p, recipe(&["--model", "classifier"]).config().reverse_p), (0.5, 0.0));
+        // windows are reversed as in the paper, but not by the default recipe; the decision
+        // offset is the default recipe's alone; each flag overrides it
+        assert_eq!((recipe(&[]).config().reverse_p, recipe(&["--model", "classifier"]).config().reverse_p), (0.0, 0.0));
+        assert_eq!(recipe(&["--recipe", "paper"]).config().reverse_p, 0.5);
         for paper in [
             recipe(&["--model", "classifier", "--recipe", "paper"]),
             recipe(&["--model", "classifier", "--recipe", "simlpe"]),
@@ -711,7 +714,7 @@ mod tests {
         assert!(note.ends_with("init none; data receiver: 900 trials"), "{note}");
         assert!(!note.contains("augment"), "{note}");
         let moved = recipe(&["--augment-yaw", "30", "--augment-shift", "0.5"]);
-        assert!(moved.note(&moved.config(), "d").contains("reverse 0.5, augment ±30° ±0.5 m, seed 888"));
+        assert!(moved.note(&moved.config(), "d").contains("reverse 0, augment ±30° ±0.5 m, seed 888"));
         let paper = recipe(&["--recipe", "full"]);
         assert!(paper.note(&paper.config(), "d").contains("--recipe paper, embedding on: losses re+v+rer+vr+c"));
         let simlpe = recipe(&["--recipe", "simlpe", "--losses", "re"]);
