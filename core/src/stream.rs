@@ -724,8 +724,10 @@ mod tests {
         let config = StreamConfig::new(20, 2).unwrap();
         let mut stream = FrameStream::new(config);
         stream.push(5, &frame(0), ALL_JOINTS).unwrap();
+        assert_eq!(stream.last_timestamp(), Some(5));
         stream.reset();
         assert_eq!(stream, FrameStream::new(config));
+        assert_eq!((stream.config(), stream.last_timestamp()), (config, None));
         assert!(stream.push(1, &frame(0), ALL_JOINTS).is_ok());
     }
 

@@ -413,6 +413,15 @@ mod tests {
         assert_eq!(age(&every3), None, "a reset forgets the verdict");
     }
 
+    /// The second logit of a `classify` reply.
+    fn logit(text: &str) -> f32 {
+        #[derive(serde::Deserialize)]
+        struct Back {
+            logits: [f32; 2],
+        }
+        serde_json_core::from_str::<Back>(text.trim_end()).unwrap().0.logits[1]
+    }
+
     /// A classifier whose verdict is `logit1 > threshold`, with `logit1` linear in the window's
     /// DCT rows 0..10 of feature 0 (plus 10, so no ReLU clips it).
     fn threshold_classifier(threshold: f32) -> Box<ClassifierWeights<f32>> {
@@ -444,13 +453,6 @@ mod tests {
                 frame_line(33 * k as u64, &f)
             })
             .collect();
-        let logit = |text: &str| -> f32 {
-            #[derive(serde::Deserialize)]
-            struct Back {
-                logits: [f32; 2],
-            }
-            serde_json_core::from_str::<Back>(text.trim_end()).unwrap().0.logits[1]
-        };
         let mut raw_logits = Vec::new();
         let models = models();
         let probe = threshold_classifier(0.0);
@@ -485,6 +487,52 @@ mod tests {
         // a reset forgets the filter's intention
         reply(&mut session, r#"{"cmd":"reset"}"#);
         assert_eq!(session.filter.current(), None);
+    }
+
+    /// With `classifier_every` 1 (the default), every pipeline command classifies, a second one
+    /// on the same frame too: under a hold of 2, it confirms the change the first one held back.
+    #[test]
+    fn every_pipeline_command_classifies_by_default() {
+        let lines: Vec<String> = (0..=FRAMES_IN)
+            .map(|k| {
+                let mut f = frame(k % 5);
+                f[0] += if k == FRAMES_IN { 0.6 } else { 0.0 };
+                frame_line(33 * k as u64, &f)
+            })
+            .collect();
+        let models = models();
+        let probe = threshold_classifier(0.0);
+        let mut session = Session::new(&*models.predictor, &*probe, StreamConfig::DEFAULT);
+        let mut logits = Vec::new();
+        for (k, line) in lines.iter().enumerate() {
+            reply(&mut session, line);
+            if k >= FRAMES_IN - 1 {
+                logits.push(logit(&reply(&mut session, r#"{"cmd":"classify"}"#)));
+            }
+        }
+        assert_ne!(logits[0], logits[1], "the last frame must change the verdict");
+        let classifier = threshold_classifier((logits[0] + logits[1]) / 2.0);
+        let config = StreamConfig::DEFAULT.with_intention_hold(2);
+        let mut session = Session::new(&*models.predictor, &*classifier, config);
+        let pipeline = r#"{"cmd":"predict"}"#;
+        lines[..FRAMES_IN].iter().for_each(|line| drop(reply(&mut session, line)));
+        let first = prediction_of(&reply(&mut session, pipeline)).1;
+        reply(&mut session, &lines[FRAMES_IN]);
+        assert_eq!(prediction_of(&reply(&mut session, pipeline)).1, first, "held back by the hold");
+        assert_eq!(prediction_of(&reply(&mut session, pipeline)).1, 1 - first, "confirmed by the second command");
+    }
+
+    /// A gap that empties the window forgets the filter's intention, as a reset does.
+    #[test]
+    fn a_gap_that_empties_the_window_forgets_the_verdict() {
+        let models = models();
+        let mut session = ready(&models);
+        reply(&mut session, r#"{"cmd":"predict","frames":25}"#);
+        assert!(session.filter.current().is_some() && session.verdict.is_some());
+        reply(&mut session, &frame_line(33 * 200, &frame(0)));
+        assert!(session.stream.have() < FRAMES_IN);
+        assert_eq!(session.filter.current(), None);
+        assert!(session.verdict.is_none());
     }
 
     /// A classifier of the end effector's frame classifies from the point the last frame sent;

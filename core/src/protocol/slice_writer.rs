@@ -52,3 +52,28 @@ impl fmt::Display for ReplyTooLong {
 }
 
 impl core::error::Error for ReplyTooLong {}
+
+#[cfg(test)]
+mod tests {
+    use core::fmt::Write;
+
+    use super::*;
+
+    /// An ASCII character is one byte; any other is its UTF-8 bytes, as `write_str` writes them.
+    #[test]
+    fn a_char_is_written_as_utf8() {
+        let mut buf = [0u8; 8];
+        let mut w = SliceWriter { buf: &mut buf, len: 0 };
+        for c in [',', '±', 'é'] {
+            w.write_char(c).unwrap();
+        }
+        let len = w.len;
+        assert_eq!(&buf[..len], ",±é".as_bytes());
+        let mut one = [0u8; 1];
+        let mut w = SliceWriter { buf: &mut one, len: 0 };
+        assert_eq!(
+            (w.write_char('±'), w.write_char('a'), w.write_char('b')),
+            (Err(fmt::Error), Ok(()), Err(fmt::Error))
+        );
+    }
+}
