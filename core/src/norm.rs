@@ -137,7 +137,7 @@ fn column_statistics<const C: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_support::nan_is_infinite_max;
+    use crate::test_support::max_difference;
 
     fn sample() -> [[f32; FRAMES_IN]; FEATURES] {
         core::array::from_fn(|f| core::array::from_fn(|k| ((f * 7 + k * 3) % 11) as f32 * 0.1 - 0.4))
@@ -215,8 +215,7 @@ mod tests {
         let (mut a, mut b) = ([[0.0; FRAMES_IN]; FEATURES], [[0.0; FRAMES_IN]; FEATURES]);
         add_layer_norm(&mut a, &u, &alpha, &beta);
         add_layer_norm(&mut b, &shifted, &alpha, &beta);
-        let worst =
-            a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, nan_is_infinite_max);
+        let worst = max_difference(a.iter().flatten(), b.iter().flatten());
         assert!(worst < 1e-5, "max difference {worst}");
     }
 }

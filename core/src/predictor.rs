@@ -211,11 +211,7 @@ mod tests {
         let want = folded.forward(&w, intention, EndEffector::UNKNOWN, &mut scratch).unwrap();
         let plain = p.forward(&w, Intention::Collaborative, EndEffector::UNKNOWN, &mut scratch).unwrap();
         let worst = |a: &[Frame; FRAMES_OUT], b: &[Frame; FRAMES_OUT]| {
-            a.iter()
-                .flatten()
-                .zip(b.iter().flatten())
-                .map(|(x, y)| (x - y).abs())
-                .fold(0.0f32, crate::test_support::nan_is_infinite_max)
+            crate::test_support::max_difference(a.iter().flatten(), b.iter().flatten())
         };
         assert!(worst(&got, &want) < 1e-4, "{}", worst(&got, &want));
         assert!(worst(&got, &plain) > 1e-3, "the embedding must count ({})", worst(&got, &plain));

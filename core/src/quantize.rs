@@ -261,9 +261,7 @@ mod tests {
         let with: [[f32; 5]; 5] = core::array::from_fn(|i| {
             core::array::from_fn(|o| f32::from(q.weight[i][o]) * bf16_to_f32(q.scales[o]) / f32::from(1u8 << shifts[i]))
         });
-        let err = |d: &[[f32; 5]; 5], i: usize| {
-            (0..5).map(|o| (d[i][o] - w[i][o]).abs()).fold(0.0f32, crate::test_support::nan_is_infinite_max)
-        };
+        let err = |d: &[[f32; 5]; 5], i: usize| crate::test_support::max_difference(&d[i], &w[i]);
         let step = bf16_to_f32(q.scales[4]);
         assert!(err(&with, 3) <= step / 2.0 / 4.0 * 1.0001, "{} > {}", err(&with, 3), step / 8.0);
         assert!(err(&with, 1) <= step / 2.0 * 1.0001);

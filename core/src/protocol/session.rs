@@ -413,13 +413,24 @@ mod tests {
         assert_eq!(age(&every3), None, "a reset forgets the verdict");
     }
 
-    /// The second logit of a `classify` reply.
-    fn logit(text: &str) -> f32 {
+    /// The second logit of `{"cmd":"classify"}` after each of `lines` from the 50th on, with
+    /// [`threshold_classifier`]`(0.0)` (the logit does not depend on the threshold).
+    fn probe_logits(models: &Models, lines: &[String]) -> Vec<f32> {
         #[derive(serde::Deserialize)]
         struct Back {
             logits: [f32; 2],
         }
-        serde_json_core::from_str::<Back>(text.trim_end()).unwrap().0.logits[1]
+        let probe = threshold_classifier(0.0);
+        let mut session = Session::new(&*models.predictor, &*probe, StreamConfig::DEFAULT);
+        let mut logits = Vec::new();
+        for (k, line) in lines.iter().enumerate() {
+            reply(&mut session, line);
+            if k >= FRAMES_IN - 1 {
+                let text = reply(&mut session, r#"{"cmd":"classify"}"#);
+                logits.push(serde_json_core::from_str::<Back>(text.trim_end()).unwrap().0.logits[1]);
+            }
+        }
+        logits
     }
 
     /// A classifier whose verdict is `logit1 > threshold`, with `logit1` linear in the window's
@@ -453,17 +464,8 @@ mod tests {
                 frame_line(33 * k as u64, &f)
             })
             .collect();
-        let mut raw_logits = Vec::new();
         let models = models();
-        let probe = threshold_classifier(0.0);
-        let mut session = Session::new(&*models.predictor, &*probe, StreamConfig::DEFAULT);
-        for (k, line) in lines.iter().enumerate() {
-            reply(&mut session, line);
-            if k >= FRAMES_IN - 1 {
-                raw_logits.push(logit(&reply(&mut session, r#"{"cmd":"classify"}"#)));
-            }
-        }
-        let mut sorted = raw_logits.clone();
+        let mut sorted = probe_logits(&models, &lines);
         sorted.sort_by(f32::total_cmp);
         let classifier = threshold_classifier(sorted[sorted.len() / 2]);
         let config = StreamConfig::DEFAULT.with_intention_hold(3);
@@ -501,21 +503,16 @@ mod tests {
             })
             .collect();
         let models = models();
-        let probe = threshold_classifier(0.0);
-        let mut session = Session::new(&*models.predictor, &*probe, StreamConfig::DEFAULT);
-        let mut logits = Vec::new();
-        for (k, line) in lines.iter().enumerate() {
-            reply(&mut session, line);
-            if k >= FRAMES_IN - 1 {
-                logits.push(logit(&reply(&mut session, r#"{"cmd":"classify"}"#)));
-            }
-        }
+        let logits = probe_logits(&models, &lines);
+        assert_eq!(logits.len(), 2);
         assert_ne!(logits[0], logits[1], "the last frame must change the verdict");
         let classifier = threshold_classifier((logits[0] + logits[1]) / 2.0);
         let config = StreamConfig::DEFAULT.with_intention_hold(2);
         let mut session = Session::new(&*models.predictor, &*classifier, config);
         let pipeline = r#"{"cmd":"predict"}"#;
-        lines[..FRAMES_IN].iter().for_each(|line| drop(reply(&mut session, line)));
+        for line in &lines[..FRAMES_IN] {
+            reply(&mut session, line);
+        }
         let first = prediction_of(&reply(&mut session, pipeline)).1;
         reply(&mut session, &lines[FRAMES_IN]);
         assert_eq!(prediction_of(&reply(&mut session, pipeline)).1, first, "held back by the hold");
